@@ -1,0 +1,153 @@
+//! The CALVIN evaluation protocol's task chains: sequences of five tasks whose preconditions
+//! hold one after another from a sampled start state, no task category repeated.
+
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::scene::BlockId;
+use crate::state::{InitialState, Place, Symbolic};
+use crate::tasks::Task;
+
+/// A start state and the tasks to do from it, in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Chain {
+    pub initial: InitialState,
+    pub tasks: Vec<String>,
+}
+
+impl Chain {
+    pub fn tasks(&self) -> Vec<Task> {
+        self.tasks
+            .iter()
+            .filter_map(|t| Task::from_name(t))
+            .collect()
+    }
+}
+
+/// The symbolic state a start state realises.
+pub fn symbolic_of(initial: &InitialState) -> Symbolic {
+    let mut blocks = [Place::Table; 3];
+    if let Some((top, bottom)) = initial.stack {
+        blocks[top] = Place::On(BlockId::ALL[bottom]);
+    }
+    Symbolic {
+        drawer_open: initial.drawer_open,
+        slider_right: initial.slider_right,
+        led: initial.led,
+        bulb: initial.bulb,
+        blocks,
+    }
+}
+
+/// A random chain of `len` tasks feasible from `start`, or `None` when there is none.
+/// Depth-first over shuffled candidates, so every feasible chain can come out.
+pub fn sample_chain(
+    rng: &mut ChaCha8Rng,
+    start: &Symbolic,
+    tasks: &[Task],
+    len: usize,
+) -> Option<Vec<Task>> {
+    fn extend(
+        rng: &mut ChaCha8Rng,
+        state: &Symbolic,
+        tasks: &[Task],
+        len: usize,
+        chain: &mut Vec<Task>,
+    ) -> bool {
+        if chain.len() == len {
+            return true;
+        }
+        let mut candidates: Vec<Task> = tasks
+            .iter()
+            .copied()
+            .filter(|t| t.precondition_failure(state).is_none())
+            .filter(|t| chain.iter().all(|c| c.category() != t.category()))
+            .collect();
+        candidates.shuffle(rng);
+        for t in candidates {
+            chain.push(t);
+            if extend(rng, &t.effect(state), tasks, len, chain) {
+                return true;
+            }
+            chain.pop();
+        }
+        false
+    }
+    let mut chain = Vec::with_capacity(len);
+    extend(rng, start, tasks, len, &mut chain).then_some(chain)
+}
+
+/// Draws seeded chains: chain `i` of seed `s` is always the same.
+#[derive(Debug, Clone)]
+pub struct ChainSampler {
+    pub seed: u64,
+    pub len: usize,
+    pub distractors: usize,
+    pub tasks: Vec<Task>,
+}
+
+impl ChainSampler {
+    pub fn new(seed: u64, distractors: usize) -> Self {
+        Self {
+            seed,
+            len: 5,
+            distractors,
+            tasks: Task::all(),
+        }
+    }
+
+    pub fn chain(&self, index: u64) -> Chain {
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(self.seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        loop {
+            let initial = InitialState::sample(&mut rng, self.distractors);
+            if let Some(tasks) =
+                sample_chain(&mut rng, &symbolic_of(&initial), &self.tasks, self.len)
+            {
+                return Chain {
+                    initial,
+                    tasks: tasks.iter().map(|t| t.name()).collect(),
+                };
+            }
+        }
+    }
+
+    pub fn chains(&self, n: u64) -> Vec<Chain> {
+        (0..n).map(|i| self.chain(i)).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chains_are_feasible_and_repeat_no_category() {
+        let sampler = ChainSampler::new(3, 0);
+        for chain in sampler.chains(200) {
+            let tasks = chain.tasks();
+            assert_eq!(tasks.len(), 5);
+            let mut state = symbolic_of(&chain.initial);
+            for (i, t) in tasks.iter().enumerate() {
+                assert!(
+                    t.precondition_failure(&state).is_none(),
+                    "{:?} step {i}",
+                    chain.tasks
+                );
+                for u in &tasks[..i] {
+                    assert_ne!(u.category(), t.category());
+                }
+                state = t.effect(&state);
+            }
+        }
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_chains_and_another_seed_others() {
+        let a = ChainSampler::new(11, 0).chains(20);
+        assert_eq!(a, ChainSampler::new(11, 0).chains(20));
+        assert_ne!(a, ChainSampler::new(12, 0).chains(20));
+    }
+}

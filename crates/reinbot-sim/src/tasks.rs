@@ -1,0 +1,496 @@
+//! The task set: CALVIN's task types that this scene supports, with their oracles,
+//! preconditions, effects and instructions.
+
+use crate::layout::*;
+use crate::scene::BlockId;
+use crate::state::{Place, SceneState, Symbolic};
+
+/// A task type. Names follow CALVIN's (`open_drawer`, `lift_red_block_table`, ...).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Task {
+    OpenDrawer,
+    CloseDrawer,
+    MoveSliderLeft,
+    MoveSliderRight,
+    TurnOnLed,
+    TurnOffLed,
+    TurnOnLightbulb,
+    TurnOffLightbulb,
+    LiftBlockTable(BlockId),
+    PlaceInDrawer,
+    PlaceInSlider,
+    PushBlockLeft(BlockId),
+    PushBlockRight(BlockId),
+    RotateBlockLeft(BlockId),
+    RotateBlockRight(BlockId),
+    StackBlock,
+    UnstackBlock,
+}
+
+/// Oracle thresholds, in the spirit of CALVIN's.
+pub const DRAWER_DELTA: f32 = 0.12;
+pub const SLIDER_DELTA: f32 = 0.12;
+pub const PUSH_DELTA: f32 = 0.1;
+pub const ROTATE_DELTA: f32 = 60.0 * std::f32::consts::PI / 180.0;
+pub const LIFT_DELTA: f32 = 0.05;
+
+impl Task {
+    /// Every task, in a fixed order.
+    pub fn all() -> Vec<Task> {
+        use Task::*;
+        let mut v = vec![
+            OpenDrawer,
+            CloseDrawer,
+            MoveSliderLeft,
+            MoveSliderRight,
+            TurnOnLed,
+            TurnOffLed,
+            TurnOnLightbulb,
+            TurnOffLightbulb,
+        ];
+        v.extend(BlockId::ALL.map(LiftBlockTable));
+        v.extend([PlaceInDrawer, PlaceInSlider]);
+        for b in BlockId::ALL {
+            v.extend([PushBlockLeft(b), PushBlockRight(b)]);
+        }
+        for b in BlockId::ALL {
+            v.extend([RotateBlockLeft(b), RotateBlockRight(b)]);
+        }
+        v.extend([StackBlock, UnstackBlock]);
+        v
+    }
+
+    pub fn name(&self) -> String {
+        use Task::*;
+        match self {
+            OpenDrawer => "open_drawer".into(),
+            CloseDrawer => "close_drawer".into(),
+            MoveSliderLeft => "move_slider_left".into(),
+            MoveSliderRight => "move_slider_right".into(),
+            TurnOnLed => "turn_on_led".into(),
+            TurnOffLed => "turn_off_led".into(),
+            TurnOnLightbulb => "turn_on_lightbulb".into(),
+            TurnOffLightbulb => "turn_off_lightbulb".into(),
+            LiftBlockTable(b) => format!("lift_{}_block_table", b.name()),
+            PlaceInDrawer => "place_in_drawer".into(),
+            PlaceInSlider => "place_in_slider".into(),
+            PushBlockLeft(b) => format!("push_{}_block_left", b.name()),
+            PushBlockRight(b) => format!("push_{}_block_right", b.name()),
+            RotateBlockLeft(b) => format!("rotate_{}_block_left", b.name()),
+            RotateBlockRight(b) => format!("rotate_{}_block_right", b.name()),
+            StackBlock => "stack_block".into(),
+            UnstackBlock => "unstack_block".into(),
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Task> {
+        Task::all().into_iter().find(|t| t.name() == name)
+    }
+
+    /// Tasks that differ only in the block's colour share a category; a chain never repeats
+    /// a category.
+    pub fn category(&self) -> String {
+        self.name()
+            .replace("_red", "")
+            .replace("_blue", "")
+            .replace("_pink", "")
+    }
+
+    /// The block the task acts on, when it names one.
+    pub fn block(&self) -> Option<BlockId> {
+        use Task::*;
+        match *self {
+            LiftBlockTable(b) | PushBlockLeft(b) | PushBlockRight(b) | RotateBlockLeft(b)
+            | RotateBlockRight(b) => Some(b),
+            _ => None,
+        }
+    }
+
+    /// Four training instructions followed by two held out for the unseen-instruction suite.
+    pub fn instructions(&self) -> [String; 6] {
+        use Task::*;
+        let s = |a: [&str; 6]| a.map(String::from);
+        match *self {
+            OpenDrawer => s([
+                "open the drawer",
+                "pull the handle to open the drawer",
+                "grasp the drawer handle and open it",
+                "pull the drawer out",
+                "slide the drawer open",
+                "draw the drawer out towards you",
+            ]),
+            CloseDrawer => s([
+                "close the drawer",
+                "push the drawer shut",
+                "push the handle to close the drawer",
+                "slide the drawer closed",
+                "shut the drawer",
+                "push the drawer back in",
+            ]),
+            MoveSliderLeft => s([
+                "move the sliding door to the left",
+                "slide the door to the left",
+                "push the sliding door left",
+                "move the slider to the left side",
+                "shift the sliding panel leftwards",
+                "nudge the door over to the left",
+            ]),
+            MoveSliderRight => s([
+                "move the sliding door to the right",
+                "slide the door to the right",
+                "push the sliding door right",
+                "move the slider to the right side",
+                "shift the sliding panel rightwards",
+                "nudge the door over to the right",
+            ]),
+            TurnOnLed => s([
+                "turn on the led",
+                "press the button to turn on the led",
+                "switch on the green light",
+                "push the button so the led lights up",
+                "make the led glow",
+                "activate the little green lamp",
+            ]),
+            TurnOffLed => s([
+                "turn off the led",
+                "press the button to turn off the led",
+                "switch off the green light",
+                "push the button so the led goes dark",
+                "make the led stop glowing",
+                "deactivate the little green lamp",
+            ]),
+            TurnOnLightbulb => s([
+                "turn on the light bulb",
+                "move the switch to turn on the light bulb",
+                "slide the switch right to turn the lamp on",
+                "switch on the yellow light",
+                "light up the bulb",
+                "flip the switch so the bulb shines",
+            ]),
+            TurnOffLightbulb => s([
+                "turn off the light bulb",
+                "move the switch to turn off the light bulb",
+                "slide the switch left to turn the lamp off",
+                "switch off the yellow light",
+                "make the bulb go dark",
+                "flip the switch so the bulb stops shining",
+            ]),
+            LiftBlockTable(b) => {
+                let c = b.name();
+                [
+                    format!("lift the {c} block from the table"),
+                    format!("pick up the {c} block"),
+                    format!("grasp the {c} block and lift it"),
+                    format!("take the {c} block off the table"),
+                    format!("raise the {c} block up"),
+                    format!("get hold of the {c} block and hold it up"),
+                ]
+            }
+            PlaceInDrawer => s([
+                "place the block in the drawer",
+                "put the grasped block into the drawer",
+                "drop the block inside the drawer",
+                "store the block in the drawer",
+                "set the object down in the open drawer",
+                "leave what you hold in the drawer",
+            ]),
+            PlaceInSlider => s([
+                "place the block on the shelf",
+                "put the grasped block on top of the cabinet",
+                "set the block down on the slider shelf",
+                "store the block on the cabinet",
+                "leave the object up on the cupboard",
+                "rest what you hold on the shelf",
+            ]),
+            PushBlockLeft(b) => {
+                let c = b.name();
+                [
+                    format!("push the {c} block to the left"),
+                    format!("slide the {c} block left"),
+                    format!("push the {c} block towards the left"),
+                    format!("move the {c} block to the left by pushing it"),
+                    format!("shove the {c} block leftwards"),
+                    format!("nudge the {c} block over to the left"),
+                ]
+            }
+            PushBlockRight(b) => {
+                let c = b.name();
+                [
+                    format!("push the {c} block to the right"),
+                    format!("slide the {c} block right"),
+                    format!("push the {c} block towards the right"),
+                    format!("move the {c} block to the right by pushing it"),
+                    format!("shove the {c} block rightwards"),
+                    format!("nudge the {c} block over to the right"),
+                ]
+            }
+            RotateBlockLeft(b) => {
+                let c = b.name();
+                [
+                    format!("rotate the {c} block to the left"),
+                    format!("turn the {c} block left"),
+                    format!("grasp the {c} block and rotate it left"),
+                    format!("rotate the {c} block counterclockwise"),
+                    format!("twist the {c} block anticlockwise"),
+                    format!("give the {c} block a quarter turn to the left"),
+                ]
+            }
+            RotateBlockRight(b) => {
+                let c = b.name();
+                [
+                    format!("rotate the {c} block to the right"),
+                    format!("turn the {c} block right"),
+                    format!("grasp the {c} block and rotate it right"),
+                    format!("rotate the {c} block clockwise"),
+                    format!("twist the {c} block clockwise"),
+                    format!("give the {c} block a quarter turn to the right"),
+                ]
+            }
+            StackBlock => s([
+                "stack the blocks",
+                "put the grasped block on top of another block",
+                "place the block on the other block",
+                "stack the block on top",
+                "build a small tower with the block",
+                "set the held block onto another one",
+            ]),
+            UnstackBlock => s([
+                "unstack the blocks",
+                "take the top block off the stack",
+                "remove the block from the stack",
+                "take off the stacked block",
+                "break up the tower of blocks",
+                "lift the upper block off and put it on the table",
+            ]),
+        }
+    }
+
+    pub fn training_instructions(&self) -> Vec<String> {
+        self.instructions()[..4].to_vec()
+    }
+    pub fn heldout_instructions(&self) -> Vec<String> {
+        self.instructions()[4..].to_vec()
+    }
+
+    /// Why the task cannot start in `s`, or `None` when it can (CALVIN's conditions).
+    pub fn precondition_failure(&self, s: &Symbolic) -> Option<&'static str> {
+        use Task::*;
+        let hand_free = s.grasped().is_none();
+        let check = |ok: bool, why: &'static str| if ok { None } else { Some(why) };
+        match *self {
+            OpenDrawer => check(
+                hand_free && !s.drawer_open,
+                "needs a closed drawer and an empty hand",
+            ),
+            CloseDrawer => check(
+                hand_free && s.drawer_open,
+                "needs an open drawer and an empty hand",
+            ),
+            MoveSliderLeft => check(
+                hand_free && s.slider_right,
+                "needs the slider on the right and an empty hand",
+            ),
+            MoveSliderRight => check(
+                hand_free && !s.slider_right,
+                "needs the slider on the left and an empty hand",
+            ),
+            TurnOnLed => check(hand_free && !s.led, "needs the LED off and an empty hand"),
+            TurnOffLed => check(hand_free && s.led, "needs the LED on and an empty hand"),
+            TurnOnLightbulb => check(hand_free && !s.bulb, "needs the bulb off and an empty hand"),
+            TurnOffLightbulb => check(hand_free && s.bulb, "needs the bulb on and an empty hand"),
+            LiftBlockTable(b) | PushBlockLeft(b) | PushBlockRight(b) | RotateBlockLeft(b)
+            | RotateBlockRight(b) => check(
+                hand_free && s.blocks[b.index()] == Place::Table && s.is_clear(b),
+                "needs the block on the table with nothing on it and an empty hand",
+            ),
+            PlaceInDrawer => check(
+                s.grasped().is_some() && s.drawer_open,
+                "needs a held block and an open drawer",
+            ),
+            PlaceInSlider => check(s.grasped().is_some(), "needs a held block"),
+            StackBlock => check(
+                s.grasped().is_some() && s.free_on_table().next().is_some(),
+                "needs a held block and another block free on the table",
+            ),
+            UnstackBlock => check(
+                hand_free && s.blocks.iter().any(|p| matches!(p, Place::On(_))),
+                "needs two stacked blocks and an empty hand",
+            ),
+        }
+    }
+
+    /// The symbolic state after the task succeeds in `s` (assumes the precondition holds).
+    pub fn effect(&self, s: &Symbolic) -> Symbolic {
+        use Task::*;
+        let mut n = *s;
+        match *self {
+            OpenDrawer => n.drawer_open = true,
+            CloseDrawer => n.drawer_open = false,
+            MoveSliderLeft => n.slider_right = false,
+            MoveSliderRight => n.slider_right = true,
+            TurnOnLed => n.led = true,
+            TurnOffLed => n.led = false,
+            TurnOnLightbulb => n.bulb = true,
+            TurnOffLightbulb => n.bulb = false,
+            LiftBlockTable(b) => n.blocks[b.index()] = Place::Grasped,
+            PlaceInDrawer | PlaceInSlider | StackBlock => {
+                if let Some(held) = s.grasped() {
+                    n.blocks[held.index()] = match *self {
+                        PlaceInDrawer => Place::Drawer,
+                        PlaceInSlider => Place::Shelf,
+                        _ => stack_target(s).map_or(Place::Elsewhere, Place::On),
+                    };
+                }
+            }
+            PushBlockLeft(_) | PushBlockRight(_) | RotateBlockLeft(_) | RotateBlockRight(_) => {}
+            UnstackBlock => {
+                if let Some(top) = unstack_top(s) {
+                    n.blocks[top.index()] = Place::Table;
+                }
+            }
+        }
+        n
+    }
+
+    /// The oracle: has the task been done between `start` and `now`?
+    pub fn success(&self, start: &SceneState, now: &SceneState) -> bool {
+        use Task::*;
+        match *self {
+            OpenDrawer => now.drawer - start.drawer >= DRAWER_DELTA,
+            CloseDrawer => start.drawer - now.drawer >= DRAWER_DELTA,
+            MoveSliderLeft => start.slider - now.slider >= SLIDER_DELTA,
+            MoveSliderRight => now.slider - start.slider >= SLIDER_DELTA,
+            TurnOnLed => !start.led && now.led,
+            TurnOffLed => start.led && !now.led,
+            TurnOnLightbulb => !start.bulb && now.bulb,
+            TurnOffLightbulb => start.bulb && !now.bulb,
+            LiftBlockTable(b) => {
+                start.on_table(b)
+                    && now.grasped == Some(b)
+                    && now.block(b).pos.z - start.block(b).pos.z >= LIFT_DELTA
+            }
+            PlaceInDrawer => released_where(start, now, |s, b| s.in_drawer(b)),
+            PlaceInSlider => released_where(start, now, |s, b| s.on_shelf(b)),
+            PushBlockLeft(b) | PushBlockRight(b) => {
+                let dx = now.block(b).pos.x - start.block(b).pos.x;
+                let dir = if matches!(self, PushBlockLeft(_)) {
+                    -1.0
+                } else {
+                    1.0
+                };
+                now.grasped != Some(b) && now.on_table(b) && dir * dx >= PUSH_DELTA
+            }
+            RotateBlockLeft(b) | RotateBlockRight(b) => {
+                let d = wrap_angle(now.block(b).yaw() - start.block(b).yaw());
+                let dir = if matches!(self, RotateBlockLeft(_)) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let near_table = (now.block(b).pos.z - start.block(b).pos.z).abs() < 0.02;
+                near_table && now.block(b).uprightness() > 0.9 && dir * d >= ROTATE_DELTA
+            }
+            StackBlock => match start.grasped {
+                Some(held) => {
+                    now.grasped.is_none()
+                        && BlockId::ALL.into_iter().any(|u| now.stacked_on(held, u))
+                }
+                None => false,
+            },
+            UnstackBlock => BlockId::ALL.into_iter().any(|top| {
+                BlockId::ALL
+                    .into_iter()
+                    .any(|bottom| start.stacked_on(top, bottom))
+                    && !BlockId::ALL
+                        .into_iter()
+                        .any(|bottom| now.stacked_on(top, bottom))
+                    && now.on_table(top)
+                    && now.grasped != Some(top)
+            }),
+        }
+    }
+}
+
+fn released_where(
+    start: &SceneState,
+    now: &SceneState,
+    inside: impl Fn(&SceneState, BlockId) -> bool,
+) -> bool {
+    match start.grasped {
+        Some(b) => now.grasped.is_none() && inside(now, b),
+        None => false,
+    }
+}
+
+/// The block a held block is stacked onto: the first free one on the table, in `BlockId`
+/// order (the expert and the chain sampler agree on it).
+pub fn stack_target(s: &Symbolic) -> Option<BlockId> {
+    s.free_on_table().next()
+}
+
+/// The top block of the (first) stack.
+pub fn unstack_top(s: &Symbolic) -> Option<BlockId> {
+    BlockId::ALL
+        .into_iter()
+        .find(|b| matches!(s.blocks[b.index()], Place::On(_)))
+}
+
+pub fn wrap_angle(a: f32) -> f32 {
+    let tau = std::f32::consts::TAU;
+    let mut a = a % tau;
+    if a > std::f32::consts::PI {
+        a -= tau;
+    } else if a < -std::f32::consts::PI {
+        a += tau;
+    }
+    a
+}
+
+/// A point in the scene a task's expert works at; also used to keep layouts sane in tests.
+pub fn drawer_place_point(drawer: f32) -> [f32; 2] {
+    let front_inner = DRAWER_ORIGIN[1] - drawer + DRAWER_Y[0] + 2.0 * WALL;
+    [DRAWER_ORIGIN[0], (front_inner + HOUSING_Y[0]) / 2.0]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_are_unique() {
+        let all = Task::all();
+        assert!(all.len() >= 16);
+        let mut names: Vec<String> = all.iter().map(|t| t.name()).collect();
+        for t in &all {
+            assert_eq!(Task::from_name(&t.name()), Some(*t));
+        }
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), all.len());
+    }
+
+    #[test]
+    fn every_task_has_four_training_and_two_heldout_distinct_instructions() {
+        for t in Task::all() {
+            let mut ins = t.instructions().to_vec();
+            ins.sort();
+            ins.dedup();
+            assert_eq!(ins.len(), 6, "{}", t.name());
+            for h in t.heldout_instructions() {
+                assert!(!t.training_instructions().contains(&h));
+            }
+        }
+    }
+
+    #[test]
+    fn wrap_angle_stays_in_minus_pi_pi() {
+        for a in [-10.0f32, -3.5, 0.0, 3.5, 10.0] {
+            let w = wrap_angle(a);
+            assert!((-std::f32::consts::PI..=std::f32::consts::PI).contains(&w));
+            assert!(
+                ((a - w) / std::f32::consts::TAU).fract().abs() < 1e-4
+                    || ((a - w) / std::f32::consts::TAU).fract().abs() > 0.9999
+            );
+        }
+    }
+}

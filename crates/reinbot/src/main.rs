@@ -1,0 +1,36 @@
+//! `reinbot`: the command line over the reinbot crates.
+
+mod sim_cmd;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "reinbot",
+    version,
+    about = "ReinboT-style vision-language-action policies: simulate, collect, reward, train, evaluate, serve."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The built-in tabletop simulator: render scenes, run scripted experts, benchmark.
+    #[command(subcommand)]
+    Sim(sim_cmd::SimCommand),
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Sim(cmd) => sim_cmd::run(cmd),
+    }
+}
