@@ -114,6 +114,8 @@ struct Waypoint {
 /// Steps after which a waypoint that cannot be reached is given up.
 const WAYPOINT_TIMEOUT: u32 = 60;
 const SAFE_Z: f32 = 0.2;
+/// Height the hand rises to before moving elsewhere.
+const CLEAR_Z: f32 = 0.12;
 const GRIP_STEPS: u32 = 4;
 
 /// A scripted expert for one task, planned from the scene at the start of the task.
@@ -252,6 +254,16 @@ impl Expert {
             let ez = solid.half_extent_along(state.block(b).rot.inverse() * Vec3::Z);
             Some(offset.z - ez)
         };
+        // A task that ended on success may leave the hand low among things, or open around a
+        // block it just let go of: rise clear first, before the gripper changes.
+        let near_block = state
+            .blocks
+            .iter()
+            .any(|b| (b.pos - state.tcp).length() < 0.08);
+        if state.grasped.is_none() && (state.tcp.z < CLEAR_Z || near_block) {
+            let z = CLEAR_Z.max(state.tcp.z + 0.06).min(WORKSPACE_MAX[2]);
+            p.go(Vec3::new(state.tcp.x, state.tcp.y, z), Phase::Retreat);
+        }
         use Task::*;
         match task {
             OpenDrawer | CloseDrawer => {

@@ -388,7 +388,10 @@ impl Task {
                     -1.0
                 };
                 let near_table = (now.block(b).pos.z - start.block(b).pos.z).abs() < 0.02;
-                near_table && now.block(b).uprightness() > 0.9 && dir * d >= ROTATE_DELTA
+                now.grasped != Some(b)
+                    && near_table
+                    && now.block(b).uprightness() > 0.9
+                    && dir * d >= ROTATE_DELTA
             }
             StackBlock => match start.grasped {
                 Some(held) => {

@@ -113,7 +113,10 @@ impl Common {
                 )
             })?;
         }
-        cfg.validate()?;
+        match &self.config {
+            Some(path) => cfg.validate().with_context(|| format!("in sim config {}", path.display()))?,
+            None => cfg.validate()?,
+        }
         Ok(cfg)
     }
 }

@@ -1,0 +1,143 @@
+//! The scripted experts: per-task success, noise, chains and recorded sub-goals.
+
+use reinbot_sim::report::{expert_chains, expert_rates};
+use reinbot_sim::{Env, ExpertStyle, Phase, SimConfig, Task, prepare, run_expert};
+
+#[test]
+fn every_task_expert_succeeds_in_95_percent_of_100_seeded_episodes() {
+    let report = expert_rates(
+        &SimConfig::default(),
+        &Task::all(),
+        100,
+        0.0,
+        0.3,
+        0,
+        &|| {},
+    )
+    .unwrap();
+    assert_eq!(report.tasks.len(), Task::all().len());
+    for (name, rate) in &report.tasks {
+        assert_eq!(rate.episodes, 100);
+        assert!(
+            rate.success_rate >= 0.95,
+            "{name}: {:.2}",
+            rate.success_rate
+        );
+    }
+}
+
+#[test]
+fn strong_action_noise_makes_experts_fail_often_but_not_always() {
+    let report =
+        expert_rates(&SimConfig::default(), &Task::all(), 20, 0.5, 0.3, 1, &|| {}).unwrap();
+    assert!(
+        (0.4..=0.8).contains(&report.mean_success_rate),
+        "mean success at noise 0.5: {:.3}",
+        report.mean_success_rate
+    );
+}
+
+#[test]
+fn the_expert_completes_at_least_90_percent_of_100_sampled_chains() {
+    let report = expert_chains(&SimConfig::default(), 100, 0, &|| {}).unwrap();
+    assert!(
+        report.chain_sr[4] >= 0.9,
+        "5-task chain success {:.2}",
+        report.chain_sr[4]
+    );
+    assert!(
+        report.avg_seq_len >= 4.5,
+        "average length {:.2}",
+        report.avg_seq_len
+    );
+    let sr = &report.chain_sr;
+    assert!(
+        sr.windows(2).all(|w| w[0] >= w[1]),
+        "chain success cannot grow with length: {sr:?}"
+    );
+}
+
+#[test]
+fn demos_differ_in_quality_under_different_seeds() {
+    let task = Task::LiftBlockTable(reinbot_sim::BlockId::Red);
+    let mut lengths = Vec::new();
+    for seed in 0..12u64 {
+        let mut env = Env::new(SimConfig::default()).unwrap();
+        prepare(&mut env, task, 100).unwrap();
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        let style = ExpertStyle::sample(&mut rng, 1.0, 0.0);
+        let ep = run_expert(&mut env, task, style, seed, 240, false, |_, _| {}).unwrap();
+        lengths.push(ep.steps);
+    }
+    lengths.sort();
+    assert!(
+        lengths[lengths.len() - 1] >= lengths[0] + 10,
+        "same start, sloppy styles, lengths {lengths:?}"
+    );
+}
+
+#[test]
+fn recorded_sub_goals_are_ordered_and_include_grasp_release_and_the_last_step() {
+    let mut env = Env::new(SimConfig::default()).unwrap();
+    prepare(&mut env, Task::PlaceInDrawer, 2).unwrap();
+    let ep = run_expert(
+        &mut env,
+        Task::PlaceInDrawer,
+        ExpertStyle::clean(),
+        0,
+        240,
+        false,
+        |_, _| {},
+    )
+    .unwrap();
+    assert!(ep.success);
+    let steps: Vec<u32> = ep.boundaries.iter().map(|b| b.step).collect();
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    assert!(ep.boundaries.iter().any(|b| b.phase == Phase::Release));
+    assert_eq!(ep.boundaries.last().unwrap().step, ep.steps - 1);
+
+    let phases = |task: Task| {
+        let mut env = Env::new(SimConfig::default()).unwrap();
+        prepare(&mut env, task, 2).unwrap();
+        let ep = run_expert(
+            &mut env,
+            task,
+            ExpertStyle::clean(),
+            0,
+            240,
+            false,
+            |_, _| {},
+        )
+        .unwrap();
+        assert!(ep.success, "{}", task.name());
+        ep.boundaries
+            .iter()
+            .map(|b| b.phase)
+            .collect::<Vec<Phase>>()
+    };
+    // A rotation ends lowered onto the table and released: the release is its sub-goal.
+    let rotate = phases(Task::RotateBlockLeft(reinbot_sim::BlockId::Pink));
+    assert_eq!(rotate, vec![Phase::Grasp, Phase::Release, Phase::End]);
+    // A push rests before and after pushing: both are sub-goals.
+    let push = phases(Task::PushBlockRight(reinbot_sim::BlockId::Red));
+    for p in [Phase::PreGrasp, Phase::Manipulate, Phase::End] {
+        assert!(push.contains(&p), "{p:?} missing from {push:?}");
+    }
+}
+
+#[test]
+fn an_expert_refuses_a_task_whose_precondition_fails() {
+    let mut env = Env::new(SimConfig::default()).unwrap();
+    prepare(&mut env, Task::OpenDrawer, 0).unwrap();
+    let err = run_expert(
+        &mut env,
+        Task::CloseDrawer,
+        ExpertStyle::clean(),
+        0,
+        240,
+        false,
+        |_, _| {},
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("close_drawer"), "{err}");
+}
