@@ -1,5 +1,6 @@
 //! `reinbot`: the command line over the reinbot crates.
 
+mod data_cmd;
 mod sim_cmd;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,11 @@ enum Command {
     /// The built-in tabletop simulator: render scenes, run scripted experts, benchmark.
     #[command(subcommand)]
     Sim(sim_cmd::SimCommand),
+    /// Collect a mixed-quality dataset (expert, noisy, failed, play) from the simulator.
+    Collect(data_cmd::CollectArgs),
+    /// Inspect datasets.
+    #[command(subcommand)]
+    Dataset(data_cmd::DatasetCommand),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -32,5 +38,7 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Sim(cmd) => sim_cmd::run(cmd),
+        Command::Collect(args) => data_cmd::run_collect(args),
+        Command::Dataset(cmd) => data_cmd::run_dataset(cmd),
     }
 }

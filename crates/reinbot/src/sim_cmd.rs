@@ -114,7 +114,9 @@ impl Common {
             })?;
         }
         match &self.config {
-            Some(path) => cfg.validate().with_context(|| format!("in sim config {}", path.display()))?,
+            Some(path) => cfg
+                .validate()
+                .with_context(|| format!("in sim config {}", path.display()))?,
             None => cfg.validate()?,
         }
         Ok(cfg)

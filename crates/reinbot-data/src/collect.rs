@@ -1,0 +1,396 @@
+//! `reinbot collect`: a mixed-quality dataset from the simulator, following a recipe.
+//!
+//! A recipe (TOML) lists parts: annotated expert demos, noisy rollouts at several action-noise
+//! levels (failures kept, with their success flag), and unlabeled play (expert-executed task
+//! chains stored without instructions, cut into episodes). Episodes are generated in
+//! parallel, written in a fixed order, so the same seed gives the same dataset whatever the
+//! number of workers.
+
+use std::path::Path;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use reinbot_sim::{
+    ACTION_DIM, ChainSampler, Env, ExpertStyle, SimConfig, Task, prepare, run_expert,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::DataError;
+use crate::episode::{
+    ACTION, Column, DONE, ENV_STATE, Episode, EpisodeMeta, STATE, SUCCESS, Source,
+};
+use crate::lerobot::{DatasetWriter, WriteSummary, WriterOptions};
+
+pub const STATIC_CAMERA: &str = "observation.images.static";
+pub const GRIPPER_CAMERA: &str = "observation.images.gripper";
+
+/// A collection recipe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Recipe {
+    #[serde(default)]
+    pub seed: u64,
+    /// Simulator settings (defaults when absent).
+    #[serde(default)]
+    pub sim: SimConfig,
+    /// Task names to collect (empty: all).
+    #[serde(default)]
+    pub tasks: Vec<String>,
+    /// Annotated expert demos per task (noise 0).
+    #[serde(default)]
+    pub expert_per_task: usize,
+    /// Spread of expert styles, 0 (clean) to 1 (slow, hesitant, indirect, jerky).
+    #[serde(default = "default_sloppiness")]
+    pub sloppiness: f32,
+    /// Noisy rollouts per task at each level in `noise_levels`.
+    #[serde(default)]
+    pub noisy_per_task: usize,
+    #[serde(default = "default_noise_levels")]
+    pub noise_levels: Vec<f32>,
+    /// Play chains (5 tasks each) recorded without instructions.
+    #[serde(default)]
+    pub play_chains: usize,
+    /// Play chains are cut into episodes of at most this many steps.
+    #[serde(default = "default_play_len")]
+    pub play_episode_len: usize,
+}
+
+fn default_sloppiness() -> f32 {
+    0.5
+}
+fn default_noise_levels() -> Vec<f32> {
+    vec![0.05, 0.1, 0.15, 0.5]
+}
+fn default_play_len() -> usize {
+    120
+}
+
+impl Recipe {
+    /// A built-in recipe: `demo` (small, for the one-command demo), `tiny` (tests), `paper`
+    /// (about 50 annotated demos per task, as in the paper's setting).
+    pub fn builtin(name: &str) -> Option<Recipe> {
+        let base = Recipe {
+            seed: 0,
+            sim: SimConfig::default(),
+            tasks: Vec::new(),
+            expert_per_task: 0,
+            sloppiness: default_sloppiness(),
+            noisy_per_task: 0,
+            noise_levels: default_noise_levels(),
+            play_chains: 0,
+            play_episode_len: default_play_len(),
+        };
+        match name {
+            "tiny" => Some(Recipe {
+                tasks: vec![
+                    "open_drawer".into(),
+                    "turn_on_led".into(),
+                    "lift_red_block_table".into(),
+                ],
+                expert_per_task: 2,
+                noisy_per_task: 1,
+                noise_levels: vec![0.1, 0.5],
+                play_chains: 1,
+                play_episode_len: 60,
+                ..base
+            }),
+            "demo" => Some(Recipe {
+                expert_per_task: 4,
+                noisy_per_task: 1,
+                play_chains: 10,
+                ..base
+            }),
+            "paper" => Some(Recipe {
+                expert_per_task: 50,
+                noisy_per_task: 10,
+                play_chains: 200,
+                ..base
+            }),
+            _ => None,
+        }
+    }
+
+    pub const BUILTIN: [&'static str; 3] = ["tiny", "demo", "paper"];
+
+    pub fn from_toml(path: &Path) -> Result<Recipe, DataError> {
+        let text = std::fs::read_to_string(path).map_err(crate::io_error(path))?;
+        toml::from_str(&text).map_err(|e| DataError::Invalid(format!("{}: {e}", path.display())))
+    }
+
+    pub fn task_list(&self) -> Result<Vec<Task>, DataError> {
+        if self.tasks.is_empty() {
+            return Ok(Task::all());
+        }
+        self.tasks
+            .iter()
+            .map(|n| {
+                Task::from_name(n).ok_or_else(|| {
+                    DataError::Invalid(format!("recipe field `tasks`: unknown task `{n}`"))
+                })
+            })
+            .collect()
+    }
+
+    fn jobs(&self) -> Result<Vec<Job>, DataError> {
+        let tasks = self.task_list()?;
+        let mut jobs = Vec::new();
+        for t in &tasks {
+            for _ in 0..self.expert_per_task {
+                jobs.push(Job::Demo {
+                    task: *t,
+                    noise: 0.0,
+                });
+            }
+        }
+        for &noise in &self.noise_levels {
+            for t in &tasks {
+                for _ in 0..self.noisy_per_task {
+                    jobs.push(Job::Demo { task: *t, noise });
+                }
+            }
+        }
+        for c in 0..self.play_chains {
+            jobs.push(Job::Play { chain: c as u64 });
+        }
+        Ok(jobs)
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Job {
+    Demo { task: Task, noise: f32 },
+    Play { chain: u64 },
+}
+
+/// What a collection produced and how fast.
+#[derive(Debug, Clone, Serialize)]
+pub struct CollectSummary {
+    #[serde(flatten)]
+    pub written: WriteSummary,
+    pub seconds: f64,
+    pub frames_per_s: f64,
+    pub successes: usize,
+}
+
+/// Records one step: the observation before the action, and the action.
+struct Recorder {
+    state: Vec<f32>,
+    env_state: Vec<f32>,
+    actions: Vec<f32>,
+    static_frames: Vec<reinbot_sim::Image>,
+    gripper_frames: Vec<reinbot_sim::Image>,
+}
+
+impl Recorder {
+    fn new() -> Self {
+        Self {
+            state: Vec::new(),
+            env_state: Vec::new(),
+            actions: Vec::new(),
+            static_frames: Vec::new(),
+            gripper_frames: Vec::new(),
+        }
+    }
+    fn record(&mut self, env: &mut Env, action: &[f32; ACTION_DIM]) {
+        let obs = env.observe(true);
+        self.state.extend_from_slice(&obs.robot_obs);
+        self.env_state.extend_from_slice(&obs.scene_obs);
+        self.actions.extend_from_slice(action);
+        self.static_frames.push(obs.rgb_static.expect("rendered"));
+        self.gripper_frames.push(obs.rgb_gripper.expect("rendered"));
+    }
+    fn len(&self) -> usize {
+        self.actions.len() / ACTION_DIM
+    }
+    /// Steps `a..b` as an episode.
+    fn episode(&self, a: usize, b: usize, instruction: String, meta: EpisodeMeta) -> Episode {
+        let mut ep = Episode::new(instruction, meta);
+        let n = b - a;
+        let slice = |v: &[f32], d: usize| v[a * d..b * d].to_vec();
+        ep.columns.insert(
+            STATE.into(),
+            Column::F32 {
+                dim: 12,
+                values: slice(&self.state, 12),
+            },
+        );
+        ep.columns.insert(
+            ENV_STATE.into(),
+            Column::F32 {
+                dim: 24,
+                values: slice(&self.env_state, 24),
+            },
+        );
+        ep.columns.insert(
+            ACTION.into(),
+            Column::F32 {
+                dim: ACTION_DIM,
+                values: slice(&self.actions, ACTION_DIM),
+            },
+        );
+        let success = ep.meta.success;
+        ep.columns.insert(
+            DONE.into(),
+            Column::Bool((0..n).map(|t| t == n - 1).collect()),
+        );
+        ep.columns.insert(
+            SUCCESS.into(),
+            Column::Bool((0..n).map(|t| t == n - 1 && success).collect()),
+        );
+        ep.images
+            .insert(STATIC_CAMERA.into(), self.static_frames[a..b].to_vec());
+        ep.images
+            .insert(GRIPPER_CAMERA.into(), self.gripper_frames[a..b].to_vec());
+        ep
+    }
+}
+
+fn run_job(
+    recipe: &Recipe,
+    env: &mut Env,
+    job: Job,
+    index: usize,
+) -> Result<Vec<Episode>, DataError> {
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(recipe.seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let ep_len = env.config().ep_len;
+    match job {
+        Job::Demo { task, noise } => {
+            prepare(env, task, rng.random())?;
+            let style = ExpertStyle::sample(&mut rng, recipe.sloppiness, noise);
+            let mut rec = Recorder::new();
+            let out = run_expert(env, task, style, rng.random(), ep_len, false, |env, a| {
+                rec.record(env, a)
+            })?;
+            let train = task.training_instructions();
+            let instruction = train[rng.random_range(0..train.len())].clone();
+            let source = match (out.success, noise > 0.0) {
+                (false, _) => Source::Failed,
+                (true, false) => Source::Expert,
+                (true, true) => Source::Noisy,
+            };
+            let meta = EpisodeMeta {
+                source,
+                sim_task: task.name(),
+                noise,
+                success: out.success,
+                subgoals: out.boundaries.iter().map(|b| b.step).collect(),
+            };
+            Ok(vec![rec.episode(0, rec.len(), instruction, meta)])
+        }
+        Job::Play { chain } => {
+            let sampler = ChainSampler::new(
+                recipe.seed ^ 0x5eed,
+                env.config().variation.distractors as usize,
+            );
+            let chain = sampler.chain(chain);
+            env.reset_to(&chain.initial);
+            let mut rec = Recorder::new();
+            let mut subgoals = Vec::new();
+            let mut all_ok = true;
+            for task in chain.tasks() {
+                let offset = rec.len() as u32;
+                let style = ExpertStyle::sample(&mut rng, recipe.sloppiness, 0.0);
+                match run_expert(env, task, style, rng.random(), ep_len, true, |env, a| {
+                    rec.record(env, a)
+                }) {
+                    Ok(out) => {
+                        subgoals.extend(out.boundaries.iter().map(|b| b.step + offset));
+                        if !out.success {
+                            all_ok = false;
+                            break;
+                        }
+                    }
+                    Err(reinbot_sim::SimError::NotApplicable { .. }) => {
+                        all_ok = false;
+                        break;
+                    }
+                    Err(e) => return Err(e.into()),
+                }
+            }
+            let mut episodes = Vec::new();
+            let step = recipe.play_episode_len.max(2);
+            let mut a = 0;
+            while a < rec.len() {
+                let b = (a + step).min(rec.len());
+                let local: Vec<u32> = subgoals
+                    .iter()
+                    .filter(|s| (a as u32..b as u32).contains(s))
+                    .map(|s| s - a as u32)
+                    .collect();
+                let meta = EpisodeMeta {
+                    source: Source::Play,
+                    sim_task: String::new(),
+                    noise: 0.0,
+                    success: all_ok,
+                    subgoals: local,
+                };
+                if b - a >= 2 {
+                    episodes.push(rec.episode(a, b, String::new(), meta));
+                }
+                a = b;
+            }
+            Ok(episodes)
+        }
+    }
+}
+
+/// Runs `recipe` and writes the dataset to `out` (atomically). `workers = 0` uses every
+/// core. `tick(done, total)` reports progress in jobs.
+pub fn collect(
+    recipe: &Recipe,
+    out: &Path,
+    workers: usize,
+    overwrite: bool,
+    tick: &(dyn Fn(usize, usize) + Sync),
+) -> Result<CollectSummary, DataError> {
+    recipe.sim.validate()?;
+    let jobs = recipe.jobs()?;
+    if jobs.is_empty() {
+        return Err(DataError::Invalid("the recipe asks for no episodes".into()));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(workers)
+        .build()
+        .map_err(|e| DataError::Invalid(format!("cannot start {workers} workers: {e}")))?;
+    let fps = recipe.sim.control_hz.round() as u32;
+    let mut writer = DatasetWriter::create(
+        out,
+        WriterOptions {
+            fps,
+            overwrite,
+            ..Default::default()
+        },
+    )?;
+    let start = std::time::Instant::now();
+    let batch = pool.current_num_threads() * 4;
+    let mut successes = 0;
+    for (b, chunk) in jobs.chunks(batch).enumerate() {
+        let results: Vec<Result<Vec<Episode>, DataError>> = pool.install(|| {
+            chunk
+                .par_iter()
+                .enumerate()
+                .map_init(
+                    || Env::new(recipe.sim.clone()).expect("sim config validated above"),
+                    |env, (i, job)| run_job(recipe, env, *job, b * batch + i),
+                )
+                .collect()
+        });
+        for r in results {
+            for ep in r? {
+                successes += ep.meta.success as usize;
+                writer.add(&ep)?;
+            }
+        }
+        tick(((b + 1) * batch).min(jobs.len()), jobs.len());
+    }
+    let written = writer.finish()?;
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(CollectSummary {
+        frames_per_s: written.frames as f64 / seconds,
+        written,
+        seconds,
+        successes,
+    })
+}

@@ -1,0 +1,71 @@
+//! # reinbot-data
+//!
+//! Robot episode datasets for reinbot:
+//! - [`Episode`]: per-step state, scene state, action, camera frames and instruction, with
+//!   per-episode metadata (task, source, noise level, success).
+//! - [`lerobot`]: the LeRobot v3.0 layout, read and written (images embedded in the data
+//!   parquet; MP4-backed cameras decoded with `ffmpeg`). reinbot's own per-episode metadata
+//!   goes to `meta/reinbot.json`, which LeRobot ignores.
+
+pub mod collect;
+pub mod episode;
+pub mod image;
+pub mod lerobot;
+pub mod summary;
+pub mod video;
+
+pub use episode::{Column, Episode, EpisodeMeta, Source};
+pub use lerobot::{DatasetWriter, LeRobotDataset, WriterOptions};
+
+/// reinbot's per-episode metadata file, next to LeRobot's `meta/info.json`.
+pub const REINBOT_META: &str = "reinbot.json";
+
+/// Errors from reading, writing and collecting datasets. Each names the file and what was
+/// expected there.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{file}: missing {what}")]
+    Missing { file: String, what: String },
+    #[error("{file}: not a readable parquet file: {message}")]
+    Parquet { file: String, message: String },
+    #[error("{file}: invalid JSON: {message}")]
+    Json { file: String, message: String },
+    #[error("{file}: feature `{feature}`: expected {expected}, found {found}")]
+    Shape {
+        file: String,
+        feature: String,
+        expected: String,
+        found: String,
+    },
+    #[error("{file}: codebase_version is `{found}`; this reader supports LeRobot v3.0 (`v3.0`)")]
+    Version { file: String, found: String },
+    #[error("{file}: {message}")]
+    Video { file: String, message: String },
+    #[error("{0} already exists (pass --force / overwrite to replace it)")]
+    Exists(String),
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Sim(#[from] reinbot_sim::SimError),
+}
+
+impl DataError {
+    pub(crate) fn parquet(path: &std::path::Path, e: impl std::fmt::Display) -> Self {
+        DataError::Parquet {
+            file: path.display().to_string(),
+            message: e.to_string(),
+        }
+    }
+}
+
+pub(crate) fn io_error(path: &std::path::Path) -> impl Fn(std::io::Error) -> DataError + '_ {
+    move |source| DataError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
