@@ -6,13 +6,21 @@
 //! - [`lerobot`]: the LeRobot v3.0 layout, read and written (images embedded in the data
 //!   parquet; MP4-backed cameras decoded with `ffmpeg`). reinbot's own per-episode metadata
 //!   goes to `meta/reinbot.json`, which LeRobot ignores.
+//! - [`collect`]: mixed-quality datasets from the built-in simulator, from a recipe.
+//! - [`calvin`]: CALVIN's npz format imported.
+//! - [`window`]: training windows (history, action chunks, future frame) over a bounded
+//!   episode cache.
 
+pub mod calvin;
 pub mod collect;
 pub mod episode;
 pub mod image;
 pub mod lerobot;
+pub mod npy;
+pub mod pickle;
 pub mod summary;
 pub mod video;
+pub mod window;
 
 pub use episode::{Column, Episode, EpisodeMeta, Source};
 pub use lerobot::{DatasetWriter, LeRobotDataset, WriterOptions};

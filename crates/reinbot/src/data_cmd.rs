@@ -31,6 +31,21 @@ pub struct CollectArgs {
 }
 
 #[derive(Subcommand)]
+pub enum ImportCommand {
+    /// A CALVIN split directory (episode_XXXXXXX.npz, ep_start_end_ids.npy, lang_annotations/).
+    Calvin {
+        dir: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Skip the unlabeled play segments of ep_start_end_ids.npy.
+        #[arg(long)]
+        no_play: bool,
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+#[derive(Subcommand)]
 pub enum DatasetCommand {
     /// Episodes, frames, tasks, sources and success rate of a LeRobot v3 dataset.
     Info {
@@ -38,6 +53,58 @@ pub enum DatasetCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Training-window throughput (windows/s) with a cold and a warm episode cache.
+    Bench {
+        dir: PathBuf,
+        #[arg(long, default_value_t = 10)]
+        history: usize,
+        #[arg(long, default_value_t = 5)]
+        chunk: usize,
+        /// Episode cache budget in MB.
+        #[arg(long, default_value_t = 2048)]
+        budget_mb: usize,
+        #[arg(long, default_value_t = 5000)]
+        windows: usize,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run_import(cmd: ImportCommand) -> Result<()> {
+    match cmd {
+        ImportCommand::Calvin {
+            dir,
+            out,
+            no_play,
+            force,
+        } => {
+            let opts = reinbot_data::calvin::CalvinOptions {
+                play: !no_play,
+                overwrite: force,
+                ..Default::default()
+            };
+            let bar = ProgressBar::new(1);
+            bar.set_style(
+                ProgressStyle::with_template("import [{bar:30}] {pos}/{len} episodes, eta {eta}")
+                    .expect("static template")
+                    .progress_chars("=> "),
+            );
+            let s = reinbot_data::calvin::import(&dir, &out, &opts, &|done, total| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            })
+            .with_context(|| format!("importing CALVIN data from {}", dir.display()))?;
+            bar.finish_and_clear();
+            println!(
+                "wrote {}: {} annotated and {} play episodes, {} frames",
+                out.display(),
+                s.annotated,
+                s.play,
+                s.written.frames
+            );
+        }
+    }
+    Ok(())
 }
 
 pub fn load_recipe(name: &str) -> Result<Recipe> {
@@ -123,6 +190,52 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                 for (k, v) in &s.features {
                     println!("  {k:<34} {v}");
                 }
+            }
+        }
+        DatasetCommand::Bench {
+            dir,
+            history,
+            chunk,
+            budget_mb,
+            windows,
+            json,
+        } => {
+            use reinbot_data::window::{WindowLoader, WindowSpec};
+            let ds = LeRobotDataset::open(&dir)?;
+            let spec = WindowSpec {
+                history,
+                chunk,
+                ..Default::default()
+            };
+            let loader = WindowLoader::new(ds, spec, budget_mb << 20, |_| true);
+            anyhow::ensure!(!loader.is_empty(), "{} has no frames", dir.display());
+            let n = windows.min(loader.len());
+            // A fixed stride through the dataset, like a shuffled epoch touches every episode.
+            let stride = (loader.len() / n).max(1);
+            let pass = |loader: &WindowLoader| -> Result<f64> {
+                let t = std::time::Instant::now();
+                for i in 0..n {
+                    let w = loader.window((i * stride) % loader.len())?;
+                    std::hint::black_box(w.column("observation.state"));
+                    std::hint::black_box(w.chunks("action"));
+                }
+                Ok(n as f64 / t.elapsed().as_secs_f64())
+            };
+            let cold = pass(&loader)?;
+            let warm = pass(&loader)?;
+            let report = serde_json::json!({
+                "windows": n, "history": history, "chunk": chunk,
+                "windows_per_s_cold": cold, "windows_per_s_warm": warm,
+                "episode_reads": loader.disk_reads(), "cached_mb": loader.cached_bytes() as f64 / 1e6,
+            });
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!(
+                    "{n} windows (history {history}, chunk {chunk}): {cold:.0} windows/s cold, {warm:.0} windows/s warm; {} episode reads, {:.1} MB cached",
+                    loader.disk_reads(),
+                    loader.cached_bytes() as f64 / 1e6
+                );
             }
         }
     }

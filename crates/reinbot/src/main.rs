@@ -23,6 +23,9 @@ enum Command {
     Sim(sim_cmd::SimCommand),
     /// Collect a mixed-quality dataset (expert, noisy, failed, play) from the simulator.
     Collect(data_cmd::CollectArgs),
+    /// Bring in data in another format.
+    #[command(subcommand)]
+    Import(data_cmd::ImportCommand),
     /// Inspect datasets.
     #[command(subcommand)]
     Dataset(data_cmd::DatasetCommand),
@@ -40,5 +43,6 @@ fn main() -> anyhow::Result<()> {
         Command::Sim(cmd) => sim_cmd::run(cmd),
         Command::Collect(args) => data_cmd::run_collect(args),
         Command::Dataset(cmd) => data_cmd::run_dataset(cmd),
+        Command::Import(cmd) => data_cmd::run_import(cmd),
     }
 }

@@ -1,0 +1,175 @@
+//! Collection from the simulator and training windows over the result.
+
+use std::collections::BTreeSet;
+
+use reinbot_data::Source;
+use reinbot_data::collect::{GRIPPER_CAMERA, Recipe, STATIC_CAMERA, collect};
+use reinbot_data::lerobot::LeRobotDataset;
+use reinbot_data::summary::summarise;
+use reinbot_data::window::{WindowLoader, WindowSpec};
+
+fn tiny() -> Recipe {
+    let mut r = Recipe::builtin("tiny").unwrap();
+    r.sim.static_camera = [32, 32];
+    r.sim.gripper_camera = [16, 16];
+    r
+}
+
+#[test]
+fn collection_mixes_sources_and_is_the_same_for_any_number_of_workers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let s1 = collect(&tiny(), &a, 1, false, &|_, _| {}).unwrap();
+    let s2 = collect(&tiny(), &b, 2, false, &|_, _| {}).unwrap();
+    assert_eq!(s1.written, s2.written);
+    let (da, db) = (
+        LeRobotDataset::open(&a).unwrap(),
+        LeRobotDataset::open(&b).unwrap(),
+    );
+    for i in 0..da.num_episodes() {
+        assert_eq!(
+            da.read_episode(i).unwrap(),
+            db.read_episode(i).unwrap(),
+            "episode {i}"
+        );
+    }
+    let sources: BTreeSet<Source> = (0..da.num_episodes())
+        .map(|i| da.episode_meta(i).source)
+        .collect();
+    assert!(
+        sources.contains(&Source::Expert) && sources.contains(&Source::Play),
+        "{sources:?}"
+    );
+    assert!(
+        sources.contains(&Source::Failed),
+        "noise 0.5 rollouts fail sometimes: {sources:?}"
+    );
+    for i in 0..da.num_episodes() {
+        let ep = da.read_episode(i).unwrap();
+        let m = &ep.meta;
+        assert_eq!(
+            m.source == Source::Play,
+            ep.instruction.is_empty(),
+            "only play has no instruction"
+        );
+        assert_eq!(ep.images[STATIC_CAMERA][0].width, 32);
+        assert_eq!(ep.images[GRIPPER_CAMERA][0].width, 16);
+        assert_eq!(ep.columns["observation.state"].dim(), 12);
+        assert_eq!(ep.columns["observation.environment_state"].dim(), 24);
+        assert_eq!(ep.columns["action"].dim(), 5);
+        if m.source != Source::Play {
+            assert_eq!(
+                m.subgoals.last().copied(),
+                Some(ep.len() as u32 - 1),
+                "the last step is a sub-goal"
+            );
+        }
+    }
+    let summary = summarise(&da).unwrap();
+    assert_eq!(summary.episodes, da.num_episodes());
+    assert!(
+        summary.success_rate > 0.5 && summary.success_rate < 1.0,
+        "{}",
+        summary.success_rate
+    );
+    // Another seed gives other episodes.
+    let mut other = tiny();
+    other.seed = 9;
+    let c = tmp.path().join("c");
+    collect(&other, &c, 2, false, &|_, _| {}).unwrap();
+    assert_ne!(
+        LeRobotDataset::open(&c).unwrap().read_episode(0).unwrap(),
+        da.read_episode(0).unwrap()
+    );
+}
+
+#[test]
+fn windows_pad_history_and_chunks_with_masks_and_respect_the_memory_budget() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    collect(&tiny(), &root, 2, false, &|_, _| {}).unwrap();
+    let spec = WindowSpec {
+        history: 4,
+        chunk: 3,
+        future: 2,
+    };
+    let ds = LeRobotDataset::open(&root).unwrap();
+    let frames = ds.num_frames();
+    let loader = WindowLoader::new(ds, spec, usize::MAX, |_| true);
+    assert_eq!(loader.len(), frames);
+
+    let first = loader.window(0).unwrap();
+    assert_eq!(first.t, 0);
+    assert_eq!(first.history, vec![None, None, None, Some(0)]);
+    let (state, mask) = first.column("observation.state").unwrap();
+    assert_eq!(mask, vec![false, false, false, true]);
+    assert!(state[..36].iter().all(|v| *v == 0.0));
+    assert_eq!(
+        &state[36..],
+        first.episode.columns["observation.state"].row(0).as_slice()
+    );
+    let (acts, amask) = first.chunks("action").unwrap();
+    assert_eq!(acts.len(), 4 * 3 * 5);
+    assert_eq!(&amask[9..], &[true, true, true]);
+    assert_eq!(
+        &acts[45..50],
+        first.episode.columns["action"].row(0).as_slice()
+    );
+    assert_eq!(
+        &acts[50..55],
+        first.episode.columns["action"].row(1).as_slice()
+    );
+
+    // The last step of the first episode: chunks run past the end, the future frame too.
+    let len = first.episode.len();
+    let last = loader.window(len - 1).unwrap();
+    assert_eq!(
+        last.history,
+        vec![Some(len - 4), Some(len - 3), Some(len - 2), Some(len - 1)]
+    );
+    let (_, amask) = last.chunks("action").unwrap();
+    assert_eq!(&amask[9..], &[true, false, false]);
+    assert_eq!(
+        last.future_frames(),
+        vec![Some(len - 2), Some(len - 1), None, None]
+    );
+
+    // A budget smaller than two episodes keeps at most one and re-reads from disk.
+    let ds = LeRobotDataset::open(&root).unwrap();
+    let one = {
+        let e = ds.read_episode(0).unwrap();
+        e.images
+            .values()
+            .flatten()
+            .map(|i| i.data.len())
+            .sum::<usize>()
+            + 100_000
+    };
+    let small = WindowLoader::new(ds, spec, one, |_| true);
+    let n_eps = small.dataset().num_episodes();
+    for i in (0..small.len()).step_by(7) {
+        small.window(i).unwrap();
+        assert!(small.cached_bytes() <= one);
+    }
+    for i in (0..small.len()).step_by(7) {
+        small.window(i).unwrap();
+    }
+    assert!(
+        small.disk_reads() > n_eps,
+        "a pass after eviction reads again ({} reads)",
+        small.disk_reads()
+    );
+
+    // Fine-tuning keeps only annotated episodes.
+    let ds = LeRobotDataset::open(&root).unwrap();
+    let annotated: Vec<bool> = ds
+        .episodes()
+        .iter()
+        .map(|e| !e.tasks[0].is_empty())
+        .collect();
+    let ft = WindowLoader::new(ds, spec, usize::MAX, |i| annotated[i]);
+    assert!(ft.len() < frames);
+    for i in (0..ft.len()).step_by(11) {
+        assert!(!ft.window(i).unwrap().episode.instruction.is_empty());
+    }
+}
