@@ -31,8 +31,9 @@ pub enum Phase {
     End,
 }
 
-/// A recorded sub-goal: the control step at which a phase ended (the arm came to rest, or
-/// the gripper changed). Ground truth for the sub-goal detector.
+/// A recorded sub-goal: the control step at which a phase ended: the first step the arm rests
+/// at the phase's goal, or the step the gripper command changes. Ground truth for the
+/// sub-goal detector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PhaseBoundary {
     pub step: u32,
@@ -160,12 +161,6 @@ impl Planner {
             return self;
         }
         self.open = open;
-        // The gripper change marks this sub-goal; the rest just before it is the same one.
-        if let Some(last) = self.plan.last_mut()
-            && last.mark == Mark::AtEnd
-        {
-            last.mark = Mark::None;
-        }
         self.push(self.pos, self.yaw, phase, GRIP_STEPS, Mark::AtStart)
     }
     /// A long move that may take a detour through a via point.
@@ -533,7 +528,8 @@ impl Expert {
             let open = self.plan.last().is_none_or(|w| w.open);
             return self.noisy([0.0; 4], if open { 1.0 } else { -1.0 }, false);
         };
-        if self.steps_here == 0 && wp.mark == Mark::AtStart {
+        // A gripper change ends a phase; at the very first step there is none to end.
+        if self.steps_here == 0 && wp.mark == Mark::AtStart && step > 0 {
             self.boundaries.push(PhaseBoundary {
                 step,
                 phase: wp.phase,
@@ -545,7 +541,7 @@ impl Expert {
         if let Some(left) = self.resting {
             if left <= 1 {
                 self.resting = None;
-                self.advance(step, wp);
+                self.advance();
             } else {
                 self.resting = Some(left - 1);
             }
@@ -556,10 +552,17 @@ impl Expert {
         let reached = err.length() < wp.tol && yaw_err.abs() < 0.03;
         if reached || self.steps_here > WAYPOINT_TIMEOUT {
             if wp.hold > 0 {
+                // The arm has come to rest here: this step is the sub-goal.
+                if wp.mark == Mark::AtEnd {
+                    self.boundaries.push(PhaseBoundary {
+                        step,
+                        phase: wp.phase,
+                    });
+                }
                 self.resting = Some(wp.hold);
                 return self.noisy([0.0; 4], grip, false);
             }
-            self.advance(step, wp);
+            self.advance();
             return self.act_again(env, step);
         }
         if self.hesitating > 0 {
@@ -589,13 +592,7 @@ impl Expert {
         self.act(env)
     }
 
-    fn advance(&mut self, step: u32, wp: Waypoint) {
-        if wp.mark == Mark::AtEnd {
-            self.boundaries.push(PhaseBoundary {
-                step,
-                phase: wp.phase,
-            });
-        }
+    fn advance(&mut self) {
         self.index += 1;
         self.steps_here = 0;
     }

@@ -115,9 +115,18 @@ fn recorded_sub_goals_are_ordered_and_include_grasp_release_and_the_last_step() 
             .map(|b| b.phase)
             .collect::<Vec<Phase>>()
     };
-    // A rotation ends lowered onto the table and released: the release is its sub-goal.
+    // A rotation: rest above the grasp, close, turn and lower (rest), open, retreat.
     let rotate = phases(Task::RotateBlockLeft(reinbot_sim::BlockId::Pink));
-    assert_eq!(rotate, vec![Phase::Grasp, Phase::Release, Phase::End]);
+    assert_eq!(
+        rotate,
+        vec![
+            Phase::PreGrasp,
+            Phase::Grasp,
+            Phase::Manipulate,
+            Phase::Release,
+            Phase::End
+        ]
+    );
     // A push rests before and after pushing: both are sub-goals.
     let push = phases(Task::PushBlockRight(reinbot_sim::BlockId::Red));
     for p in [Phase::PreGrasp, Phase::Manipulate, Phase::End] {

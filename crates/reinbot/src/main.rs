@@ -1,6 +1,7 @@
 //! `reinbot`: the command line over the reinbot crates.
 
 mod data_cmd;
+mod reward_cmd;
 mod sim_cmd;
 
 use clap::{Parser, Subcommand};
@@ -26,6 +27,8 @@ enum Command {
     /// Bring in data in another format.
     #[command(subcommand)]
     Import(data_cmd::ImportCommand),
+    /// Reward densification: sub-goals, dense rewards r1..r4, returns-to-go; image metrics.
+    Reward(reward_cmd::RewardArgs),
     /// Inspect datasets.
     #[command(subcommand)]
     Dataset(data_cmd::DatasetCommand),
@@ -44,5 +47,6 @@ fn main() -> anyhow::Result<()> {
         Command::Collect(args) => data_cmd::run_collect(args),
         Command::Dataset(cmd) => data_cmd::run_dataset(cmd),
         Command::Import(cmd) => data_cmd::run_import(cmd),
+        Command::Reward(args) => reward_cmd::run(args),
     }
 }

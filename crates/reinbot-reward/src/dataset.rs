@@ -1,0 +1,389 @@
+//! `reinbot reward DIR`: rewards, sub-goals and returns-to-go stored as dataset columns.
+//!
+//! The dataset is rewritten with the new columns into a temporary directory and renamed over
+//! the old one, so a crash leaves it as it was. The reward config is recorded in
+//! `meta/reinbot_reward.json`; running again with the same config does nothing unless forced.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use rayon::prelude::*;
+use reinbot_data::episode::{ACTION, REWARD, STATE};
+use reinbot_data::lerobot::{DatasetWriter, LeRobotDataset, WriterOptions};
+use reinbot_data::{Column, DataError, Episode};
+use serde::Serialize;
+use serde_json::json;
+
+use crate::reward::{
+    EpisodeRewards, RewardConfig, RewardMode, Trajectory, episode_rewards, rtg_for_mode, weighted,
+};
+
+/// Columns the reward pass adds.
+pub const COMPONENTS: &str = "reward.components";
+pub const SUBGOAL_INDEX: &str = "reward.subgoal_index";
+pub const IS_SUBGOAL: &str = "reward.is_subgoal";
+pub const SPARSE: &str = "reward.sparse";
+pub const SUBGOAL_SPARSE: &str = "reward.subgoal_sparse";
+/// Dense return-to-go vector [g, g1, g2, g3, g4] under the recorded config.
+pub const RTG: &str = "rtg.dense_full";
+pub const RTG_SPARSE: &str = "rtg.sparse";
+pub const RTG_SUBGOAL_SPARSE: &str = "rtg.subgoal_sparse";
+pub const CONFIG_FILE: &str = "reinbot_reward.json";
+
+#[derive(Debug, thiserror::Error)]
+pub enum RewardError {
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error("{file}: the reward pass needs {what}")]
+    Missing { file: String, what: String },
+}
+
+/// What a reward pass did.
+#[derive(Debug, Clone, Serialize)]
+pub struct RewardSummary {
+    pub episodes: usize,
+    pub frames: usize,
+    pub seconds: f64,
+    pub frames_per_s: f64,
+    /// False when the dataset already had rewards under the same config.
+    pub computed: bool,
+}
+
+fn rows(col: &Column) -> Vec<Vec<f32>> {
+    (0..col.len()).map(|t| col.row(t)).collect()
+}
+
+/// Rewards of one dataset episode.
+pub fn rewards_of(
+    ep: &Episode,
+    fps: f32,
+    mean: &[f32],
+    std: &[f32],
+    cfg: &RewardConfig,
+    file: &str,
+) -> Result<EpisodeRewards, RewardError> {
+    let state = ep.columns.get(STATE).ok_or_else(|| RewardError::Missing {
+        file: file.into(),
+        what: format!("a `{STATE}` (proprio) column"),
+    })?;
+    let action = ep.columns.get(ACTION).ok_or_else(|| RewardError::Missing {
+        file: file.into(),
+        what: format!("an `{ACTION}` column"),
+    })?;
+    if ep.images.is_empty() {
+        return Err(RewardError::Missing {
+            file: file.into(),
+            what: "camera images (observation.images.*)".into(),
+        });
+    }
+    let (states, actions) = (rows(state), rows(action));
+    let cameras: Vec<&[reinbot_sim::Image]> = ep.images.values().map(|v| v.as_slice()).collect();
+    let traj = Trajectory {
+        states: &states,
+        actions: &actions,
+        cameras,
+        success: ep.meta.success,
+        fps,
+        state_mean: mean,
+        state_std: std,
+    };
+    Ok(episode_rewards(&traj, cfg))
+}
+
+/// Adds the reward columns to an episode.
+pub fn attach(ep: &mut Episode, r: &EpisodeRewards, cfg: &RewardConfig) {
+    let n = r.components.len();
+    let flat = |v: Vec<Vec<f32>>| v.into_iter().flatten().collect::<Vec<f32>>();
+    ep.columns.insert(
+        COMPONENTS.into(),
+        Column::F32 {
+            dim: 4,
+            values: r.components.iter().flatten().copied().collect(),
+        },
+    );
+    ep.columns.insert(
+        SUBGOAL_INDEX.into(),
+        Column::I64(r.segment.iter().map(|s| *s as i64).collect()),
+    );
+    ep.columns.insert(
+        IS_SUBGOAL.into(),
+        Column::Bool((0..n).map(|t| r.subgoals.contains(&t)).collect()),
+    );
+    ep.columns.insert(
+        SPARSE.into(),
+        Column::F32 {
+            dim: 1,
+            values: r.sparse.clone(),
+        },
+    );
+    ep.columns.insert(
+        SUBGOAL_SPARSE.into(),
+        Column::F32 {
+            dim: 1,
+            values: r.subgoal_sparse.clone(),
+        },
+    );
+    let k = crate::reward::length_scale(n, cfg);
+    let total: Vec<f32> = weighted(&r.components, cfg)
+        .iter()
+        .map(|c| c.iter().sum::<f32>() * k)
+        .collect();
+    ep.columns.insert(
+        REWARD.into(),
+        Column::F32 {
+            dim: 1,
+            values: total,
+        },
+    );
+    ep.columns.insert(
+        RTG.into(),
+        Column::F32 {
+            dim: 5,
+            values: flat(rtg_for_mode(r, cfg, RewardMode::DenseFull)),
+        },
+    );
+    ep.columns.insert(
+        RTG_SPARSE.into(),
+        Column::F32 {
+            dim: 1,
+            values: flat(rtg_for_mode(r, cfg, RewardMode::Sparse)),
+        },
+    );
+    ep.columns.insert(
+        RTG_SUBGOAL_SPARSE.into(),
+        Column::F32 {
+            dim: 1,
+            values: flat(rtg_for_mode(r, cfg, RewardMode::SubgoalSparse)),
+        },
+    );
+}
+
+fn recorded_config(root: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(root.join("meta").join(CONFIG_FILE)).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Computes rewards for every episode of the dataset at `root` and stores them in it.
+/// `workers = 0` uses every core; `tick(done, total)` reports episodes done.
+pub fn reward_dataset(
+    root: &Path,
+    cfg: &RewardConfig,
+    force: bool,
+    workers: usize,
+    tick: &(dyn Fn(usize, usize) + Sync),
+) -> Result<RewardSummary, RewardError> {
+    let ds = LeRobotDataset::open(root)?;
+    let cfg_json = serde_json::to_value(cfg).expect("config serialises");
+    if !force && recorded_config(root).is_some_and(|v| v["config"] == cfg_json) {
+        return Ok(RewardSummary {
+            episodes: ds.num_episodes(),
+            frames: ds.num_frames(),
+            seconds: 0.0,
+            frames_per_s: 0.0,
+            computed: false,
+        });
+    }
+    let info_file = root.join("meta/stats.json").display().to_string();
+    let stats = ds.stats(STATE).ok_or_else(|| RewardError::Missing {
+        file: info_file,
+        what: format!("statistics of `{STATE}`"),
+    })?;
+    let mean: Vec<f32> = stats.mean.iter().map(|v| *v as f32).collect();
+    let std: Vec<f32> = stats.std.iter().map(|v| *v as f32).collect();
+    let fps = ds.fps() as f32;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(workers)
+        .build()
+        .map_err(|e| DataError::Invalid(format!("cannot start {workers} workers: {e}")))?;
+    let start = std::time::Instant::now();
+    let robot_type = ds.info().robot_type.clone().unwrap_or_default();
+    // Written next to the dataset, then renamed over it.
+    let mut writer = DatasetWriter::create(
+        root,
+        WriterOptions {
+            fps: ds.fps(),
+            robot_type,
+            overwrite: true,
+            ..Default::default()
+        },
+    )?;
+    let data_file = root.join("data").display().to_string();
+    let n = ds.num_episodes();
+    let batch = pool.current_num_threads() * 4;
+    let mut done = 0;
+    for chunk in (0..n).collect::<Vec<_>>().chunks(batch) {
+        let results: Vec<Result<Episode, RewardError>> = pool.install(|| {
+            chunk
+                .par_iter()
+                .map(|&i| {
+                    let mut ep = ds.read_episode(i)?;
+                    let r = rewards_of(&ep, fps, &mean, &std, cfg, &data_file)?;
+                    attach(&mut ep, &r, cfg);
+                    Ok(ep)
+                })
+                .collect()
+        });
+        for ep in results {
+            writer.add(&ep?)?;
+            done += 1;
+        }
+        tick(done, n);
+    }
+    let frames = ds.num_frames();
+    drop(ds);
+    writer.finish()?;
+    let meta = json!({ "config": cfg_json, "columns": [COMPONENTS, SUBGOAL_INDEX, IS_SUBGOAL, SPARSE, SUBGOAL_SPARSE, REWARD, RTG, RTG_SPARSE, RTG_SUBGOAL_SPARSE] });
+    let path = root.join("meta").join(CONFIG_FILE);
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(
+        &tmp,
+        serde_json::to_string_pretty(&meta).expect("serialises"),
+    )
+    .map_err(|e| DataError::Io {
+        path: tmp.display().to_string(),
+        source: e,
+    })?;
+    std::fs::rename(&tmp, &path).map_err(|e| DataError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(RewardSummary {
+        episodes: n,
+        frames,
+        seconds,
+        frames_per_s: frames as f64 / seconds,
+        computed: true,
+    })
+}
+
+/// Mean, std, min and max of g_0 (the whole-episode return) for a group of episodes.
+#[derive(Debug, Clone, Serialize)]
+pub struct RtgStats {
+    pub episodes: usize,
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+fn stats_of(v: &[f64]) -> RtgStats {
+    let n = v.len().max(1) as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    RtgStats {
+        episodes: v.len(),
+        mean,
+        std,
+        min: v.iter().copied().fold(f64::INFINITY, f64::min),
+        max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    }
+}
+
+/// Return statistics per data source and per task.
+#[derive(Debug, Clone, Serialize)]
+pub struct RtgSummary {
+    /// Per mode (dense, sparse, subgoal_sparse): per source.
+    pub by_source: BTreeMap<String, BTreeMap<String, RtgStats>>,
+    /// Dense returns per simulator task (or instruction), per source.
+    pub by_task: BTreeMap<String, BTreeMap<String, RtgStats>>,
+    /// Every episode's (source, dense g_0): the data behind the histograms.
+    pub episode_returns: Vec<(String, f64)>,
+}
+
+pub fn summarise(root: &Path) -> Result<RtgSummary, RewardError> {
+    let ds = LeRobotDataset::open(root)?;
+    let mut groups: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
+    let mut tasks: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
+    let mut episode_returns = Vec::new();
+    for i in 0..ds.num_episodes() {
+        let ep = ds.read_episode(i)?;
+        let meta = &ep.meta;
+        let src = meta.source.name().to_string();
+        for (mode, key) in [
+            ("dense", RTG),
+            ("sparse", RTG_SPARSE),
+            ("subgoal_sparse", RTG_SUBGOAL_SPARSE),
+        ] {
+            let col = ep.columns.get(key).ok_or_else(|| RewardError::Missing {
+                file: root.display().to_string(),
+                what: format!(
+                    "column `{key}`: run `reinbot reward {}` first",
+                    root.display()
+                ),
+            })?;
+            let g0 = col.row(0)[0] as f64;
+            groups
+                .entry((mode.into(), src.clone()))
+                .or_default()
+                .push(g0);
+            if mode == "dense" {
+                let task = if meta.sim_task.is_empty() {
+                    ep.instruction.clone()
+                } else {
+                    meta.sim_task.clone()
+                };
+                tasks
+                    .entry((
+                        if task.is_empty() {
+                            "(play)".into()
+                        } else {
+                            task
+                        },
+                        src.clone(),
+                    ))
+                    .or_default()
+                    .push(g0);
+                episode_returns.push((src.clone(), g0));
+            }
+        }
+    }
+    let mut by_source: BTreeMap<String, BTreeMap<String, RtgStats>> = BTreeMap::new();
+    for ((mode, src), v) in groups {
+        by_source.entry(mode).or_default().insert(src, stats_of(&v));
+    }
+    let mut by_task: BTreeMap<String, BTreeMap<String, RtgStats>> = BTreeMap::new();
+    for ((task, src), v) in tasks {
+        by_task.entry(task).or_default().insert(src, stats_of(&v));
+    }
+    Ok(RtgSummary {
+        by_source,
+        by_task,
+        episode_returns,
+    })
+}
+
+/// Reward-pass throughput without writing: frames/s with `threads` workers over the first
+/// `max_episodes` episodes.
+pub fn bench(
+    root: &Path,
+    cfg: &RewardConfig,
+    threads: usize,
+    max_episodes: usize,
+) -> Result<(usize, f64), RewardError> {
+    let ds = LeRobotDataset::open(root)?;
+    let n = ds.num_episodes().min(max_episodes);
+    let episodes: Vec<Episode> = (0..n)
+        .map(|i| ds.read_episode(i))
+        .collect::<Result<_, _>>()?;
+    let stats = ds.stats(STATE).ok_or_else(|| RewardError::Missing {
+        file: root.display().to_string(),
+        what: format!("statistics of `{STATE}`"),
+    })?;
+    let mean: Vec<f32> = stats.mean.iter().map(|v| *v as f32).collect();
+    let std: Vec<f32> = stats.std.iter().map(|v| *v as f32).collect();
+    let fps = ds.fps() as f32;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| DataError::Invalid(format!("cannot start {threads} workers: {e}")))?;
+    let frames: usize = episodes.iter().map(|e| e.len()).sum();
+    let start = std::time::Instant::now();
+    pool.install(|| {
+        episodes
+            .par_iter()
+            .map(|ep| rewards_of(ep, fps, &mean, &std, cfg, "bench").map(|_| ()))
+            .collect::<Result<Vec<()>, _>>()
+    })?;
+    Ok((frames, frames as f64 / start.elapsed().as_secs_f64()))
+}

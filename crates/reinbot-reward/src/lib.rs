@@ -1,0 +1,10 @@
+//! # reinbot-reward
+//!
+//! ReinboT's reward densification (paper §4.1, DESIGN.md §2).
+
+pub mod dataset;
+pub mod metrics;
+pub mod orb;
+pub mod plot;
+pub mod reward;
+pub mod subgoal;

@@ -1,0 +1,495 @@
+//! Dense rewards r1–r4 and returns-to-go (paper §4.1, DESIGN.md §2), and the sparse
+//! baselines of Table 1.
+
+use reinbot_sim::Image;
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::{mse, ssim};
+use crate::orb::{Descriptor, OrbConfig, detect_and_describe, orb_match_described};
+use crate::subgoal::{SubgoalConfig, detect, segment_of};
+
+/// Which return the policy is trained on (Table 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardMode {
+    /// 1 on the last 3 steps of a successful trajectory.
+    Sparse,
+    /// Sparse plus 1 at every sub-goal step.
+    SubgoalSparse,
+    /// The weighted dense total, as a scalar return.
+    DenseSingle,
+    /// The dense total and each weighted component: a 5-vector return.
+    DenseFull,
+}
+
+impl RewardMode {
+    pub const ALL: [RewardMode; 4] = [
+        RewardMode::Sparse,
+        RewardMode::SubgoalSparse,
+        RewardMode::DenseSingle,
+        RewardMode::DenseFull,
+    ];
+    /// Length of the return vector in this mode.
+    pub fn rtg_dim(self) -> usize {
+        if self == RewardMode::DenseFull { 5 } else { 1 }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            RewardMode::Sparse => "sparse",
+            RewardMode::SubgoalSparse => "subgoal_sparse",
+            RewardMode::DenseSingle => "dense_single",
+            RewardMode::DenseFull => "dense_full",
+        }
+    }
+}
+
+/// How r4 is paid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CompletionMode {
+    /// 1{success} at every step (the paper's formula).
+    EveryStep,
+    /// 1{success} on the last `sparse_steps` steps only (**ours**).
+    FinalSteps,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    /// Weights of r1..r4 (paper: 0.1, 0.1, 0.01, 0.1).
+    pub weights: [f32; 4],
+    /// Components left out ("w/o r_i" ablations): `false` drops r_i from the total.
+    pub use_components: [bool; 4],
+    pub completion: CompletionMode,
+    /// Steps at the end of a successful episode that get the sparse reward (3).
+    pub sparse_steps: usize,
+    /// **Ours**: scale each episode's rewards by `horizon / length` before summing, so returns
+    /// of episodes of different lengths compare (a slow demo does not earn more by taking
+    /// longer). 64 is CALVIN's annotated-episode length; 0 gives the paper's plain sum.
+    pub length_normalize: f32,
+    pub subgoals: SubgoalConfig,
+    pub orb: OrbConfig,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            weights: [0.1, 0.1, 0.01, 0.1],
+            use_components: [true; 4],
+            completion: CompletionMode::EveryStep,
+            sparse_steps: 3,
+            length_normalize: 64.0,
+            subgoals: SubgoalConfig::default(),
+            orb: OrbConfig::default(),
+        }
+    }
+}
+
+/// What one episode brings to the reward computation.
+pub struct Trajectory<'a> {
+    /// Per-step state rows (raw).
+    pub states: &'a [Vec<f32>],
+    /// Per-step action rows.
+    pub actions: &'a [Vec<f32>],
+    /// Per camera, per-step frames.
+    pub cameras: Vec<&'a [Image]>,
+    pub success: bool,
+    pub fps: f32,
+    /// Per state dimension: mean and std used to normalise states for r1.
+    pub state_mean: &'a [f32],
+    pub state_std: &'a [f32],
+}
+
+/// Per-step rewards of one episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeRewards {
+    /// Raw components r1..r4 per step.
+    pub components: Vec<[f32; 4]>,
+    /// Detected sub-goal steps (ascending, the last step included).
+    pub subgoals: Vec<usize>,
+    /// 1-based index of the segment each step belongs to.
+    pub segment: Vec<usize>,
+    pub sparse: Vec<f32>,
+    pub subgoal_sparse: Vec<f32>,
+}
+
+/// Squared norm of a vector.
+fn sq(v: impl Iterator<Item = f32>) -> f32 {
+    v.map(|x| x * x).sum()
+}
+
+fn normalised(s: &[f32], mean: &[f32], std: &[f32]) -> Vec<f32> {
+    s.iter()
+        .enumerate()
+        .map(|(i, v)| {
+            (v - mean.get(i).copied().unwrap_or(0.0)) / std.get(i).copied().unwrap_or(1.0).max(1e-6)
+        })
+        .collect()
+}
+
+/// Computes r1..r4, sub-goals and the sparse rewards of one episode.
+pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards {
+    let n = traj.states.len();
+    let [j0, j1] = cfg.subgoals.joints;
+    let joints: Vec<Vec<f32>> = traj
+        .states
+        .iter()
+        .map(|s| s[j0.min(s.len())..j1.min(s.len())].to_vec())
+        .collect();
+    let gripper: Vec<f32> = match cfg.subgoals.gripper {
+        crate::subgoal::GripperSignal::Action(i) => traj
+            .actions
+            .iter()
+            .map(|a| a.get(i).copied().unwrap_or(1.0))
+            .collect(),
+        crate::subgoal::GripperSignal::State(i) => traj
+            .states
+            .iter()
+            .map(|s| s.get(i).copied().unwrap_or(1.0))
+            .collect(),
+    };
+    let subgoals = detect(&joints, &gripper, traj.fps, &cfg.subgoals);
+    let seg = segment_of(n, &subgoals);
+    let k = subgoals.len().max(1) as f32;
+
+    // Sub-goal frames, described once per segment.
+    let goal_desc: Vec<Vec<(Vec<Descriptor>, usize)>> = traj
+        .cameras
+        .iter()
+        .map(|frames| {
+            subgoals
+                .iter()
+                .map(|g| {
+                    let (kp, d) = detect_and_describe(&frames[*g], &cfg.orb);
+                    (d, kp.len())
+                })
+                .collect()
+        })
+        .collect();
+    let norm: Vec<Vec<f32>> = traj
+        .states
+        .iter()
+        .map(|s| normalised(s, traj.state_mean, traj.state_std))
+        .collect();
+    let cams = traj.cameras.len().max(1) as f32;
+
+    let mut components = Vec::with_capacity(n);
+    for t in 0..n {
+        let g = subgoals[seg[t]];
+        // r1: sub-goal achievement; each term is a similarity, 1 at the sub-goal itself.
+        let s_mse =
+            sq(norm[t].iter().zip(&norm[g]).map(|(a, b)| a - b)) / norm[t].len().max(1) as f32;
+        let (mut img_mse, mut img_ssim, mut img_orb) = (0.0f32, 0.0f32, 0.0f32);
+        for (c, frames) in traj.cameras.iter().enumerate() {
+            let (o, o_star) = (&frames[t], &frames[g]);
+            img_mse += (-mse(o, o_star) as f32).exp();
+            img_ssim += (ssim(o, o_star) as f32 - 1.0).exp();
+            let orb = if t == g {
+                1.0
+            } else {
+                let (kp, d) = detect_and_describe(o, &cfg.orb);
+                let (gd, gk) = &goal_desc[c][seg[t]];
+                orb_match_described(&d, gd, kp.len(), *gk).ratio as f32
+            };
+            img_orb += (orb - 1.0).exp();
+        }
+        let r1 = (-s_mse).exp()
+            + if traj.cameras.is_empty() {
+                0.0
+            } else {
+                (img_mse + img_ssim + img_orb) / cams
+            };
+        // r2: task progress.
+        let r2 = (seg[t] + 1) as f32 / k;
+        // r3: smoothness, from per-step joint and action differences.
+        let qd = |i: usize| -> Vec<f32> {
+            match joints.get(i + 1) {
+                Some(next) => next.iter().zip(&joints[i]).map(|(a, b)| a - b).collect(),
+                None => vec![0.0; joints[i].len()],
+            }
+        };
+        let v = qd(t);
+        let acc = if t > 0 {
+            sq(v.iter().zip(qd(t - 1)).map(|(a, b)| a - b))
+        } else {
+            0.0
+        };
+        let a = &traj.actions[t];
+        let da = if t > 0 {
+            sq(a.iter().zip(&traj.actions[t - 1]).map(|(x, y)| y - x))
+        } else {
+            0.0
+        };
+        let dda = if t > 1 {
+            sq((0..a.len()).map(|i| traj.actions[t - 2][i] - 2.0 * traj.actions[t - 1][i] + a[i]))
+        } else {
+            0.0
+        };
+        let r3 = -sq(v.iter().copied()) - acc - da - dda;
+        // r4: task completion.
+        let r4 = match cfg.completion {
+            CompletionMode::EveryStep => traj.success as u8 as f32,
+            CompletionMode::FinalSteps => (traj.success && t + cfg.sparse_steps >= n) as u8 as f32,
+        };
+        components.push([r1, r2, r3, r4]);
+    }
+    let sparse: Vec<f32> = (0..n)
+        .map(|t| (traj.success && t + cfg.sparse_steps >= n) as u8 as f32)
+        .collect();
+    let subgoal_sparse: Vec<f32> = (0..n)
+        .map(|t| sparse[t] + subgoals.contains(&t) as u8 as f32)
+        .collect();
+    EpisodeRewards {
+        components,
+        subgoals,
+        segment: seg.iter().map(|s| s + 1).collect(),
+        sparse,
+        subgoal_sparse,
+    }
+}
+
+/// Weighted components with the ablation mask applied.
+pub fn weighted(components: &[[f32; 4]], cfg: &RewardConfig) -> Vec<[f32; 4]> {
+    components
+        .iter()
+        .map(|c| {
+            std::array::from_fn(|i| {
+                if cfg.use_components[i] {
+                    cfg.weights[i] * c[i]
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect()
+}
+
+/// Undiscounted return-to-go: g_t = Σ_{j ≥ t} r_j.
+pub fn return_to_go(rewards: &[f32]) -> Vec<f32> {
+    let mut out = vec![0.0; rewards.len()];
+    let mut acc = 0.0;
+    for t in (0..rewards.len()).rev() {
+        acc += rewards[t];
+        out[t] = acc;
+    }
+    out
+}
+
+/// Discounted return Σ_i γ^{i-t} r_i (RWR's weights).
+pub fn discounted_return(rewards: &[f32], gamma: f32) -> Vec<f32> {
+    let mut out = vec![0.0; rewards.len()];
+    let mut acc = 0.0;
+    for t in (0..rewards.len()).rev() {
+        acc = rewards[t] + gamma * acc;
+        out[t] = acc;
+    }
+    out
+}
+
+/// The factor every reward of an `n`-step episode is scaled by before summing.
+pub fn length_scale(n: usize, cfg: &RewardConfig) -> f32 {
+    if cfg.length_normalize > 0.0 && n > 0 {
+        cfg.length_normalize / n as f32
+    } else {
+        1.0
+    }
+}
+
+/// Per-step return-to-go vector for `mode`: `[g]` or, for dense_full, `[g, g1, g2, g3, g4]`.
+pub fn rtg_for_mode(r: &EpisodeRewards, cfg: &RewardConfig, mode: RewardMode) -> Vec<Vec<f32>> {
+    let n = r.components.len();
+    let k = length_scale(n, cfg);
+    let scaled = |v: &[f32]| v.iter().map(|x| x * k).collect::<Vec<f32>>();
+    match mode {
+        RewardMode::Sparse => return_to_go(&scaled(&r.sparse))
+            .into_iter()
+            .map(|g| vec![g])
+            .collect(),
+        RewardMode::SubgoalSparse => return_to_go(&scaled(&r.subgoal_sparse))
+            .into_iter()
+            .map(|g| vec![g])
+            .collect(),
+        RewardMode::DenseSingle | RewardMode::DenseFull => {
+            let w = weighted(&r.components, cfg);
+            let total: Vec<f32> = w.iter().map(|c| c.iter().sum::<f32>() * k).collect();
+            let g = return_to_go(&total);
+            if mode == RewardMode::DenseSingle {
+                return g.into_iter().map(|x| vec![x]).collect();
+            }
+            let parts: Vec<Vec<f32>> = (0..4)
+                .map(|i| return_to_go(&w.iter().map(|c| c[i] * k).collect::<Vec<_>>()))
+                .collect();
+            (0..n)
+                .map(|t| vec![g[t], parts[0][t], parts[1][t], parts[2][t], parts[3][t]])
+                .collect()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat(w: u32, v: u8) -> Image {
+        Image {
+            width: w,
+            height: w,
+            data: vec![v; (w * w * 3) as usize],
+        }
+    }
+
+    /// A hand-built 6-step trajectory: moves, rests at step 2, closes the gripper at step 4.
+    fn traj_data() -> (Vec<Vec<f32>>, Vec<Vec<f32>>, Vec<Image>) {
+        let pos = [0.0, 0.1, 0.2, 0.2, 0.2, 0.3];
+        let states: Vec<Vec<f32>> = pos
+            .iter()
+            .map(|p| {
+                let mut s = vec![0.0; 12];
+                s[7] = *p;
+                s
+            })
+            .collect();
+        let grip = [1.0, 1.0, 1.0, 1.0, -1.0, -1.0];
+        let actions: Vec<Vec<f32>> = (0..6)
+            .map(|t| vec![0.5 * (t % 2) as f32, 0.0, 0.0, 0.0, grip[t]])
+            .collect();
+        let frames: Vec<Image> = (0..6).map(|t| flat(16, 40 * t as u8)).collect();
+        (states, actions, frames)
+    }
+
+    fn cfg() -> RewardConfig {
+        RewardConfig {
+            subgoals: SubgoalConfig {
+                vel_eps: 0.01,
+                min_gap: 1,
+                ..Default::default()
+            },
+            length_normalize: 0.0,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn each_component_has_its_hand_computed_value() {
+        let (states, actions, frames) = traj_data();
+        let (mean, std) = (vec![0.0; 12], vec![1.0; 12]);
+        let traj = Trajectory {
+            states: &states,
+            actions: &actions,
+            cameras: vec![&frames],
+            success: true,
+            fps: 10.0,
+            state_mean: &mean,
+            state_std: &std,
+        };
+        let r = episode_rewards(&traj, &cfg());
+        assert_eq!(r.subgoals, vec![2, 4, 5]);
+        assert_eq!(r.segment, vec![1, 1, 1, 2, 2, 3]);
+        // r1 at a sub-goal step is its maximum, 4: every similarity is 1.
+        assert!((r.components[2][0] - 4.0).abs() < 1e-6);
+        // r1 at step 0: proprio MSE 0.04/12, image MSE (80/255)^2, flat images: SSIM of flats, no ORB keypoints.
+        let s_term = (-(0.2f32 * 0.2) / 12.0).exp();
+        let m = (80.0f32 / 255.0).powi(2);
+        let ssim0 = crate::metrics::ssim(&frames[0], &frames[2]) as f32;
+        let want = s_term + (-m).exp() + (ssim0 - 1.0).exp() + (-1.0f32).exp();
+        assert!(
+            (r.components[0][0] - want).abs() < 1e-5,
+            "{} vs {want}",
+            r.components[0][0]
+        );
+        // r2 = n / K.
+        let r2: Vec<f32> = r.components.iter().map(|c| c[1]).collect();
+        assert_eq!(
+            r2,
+            vec![1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0, 1.0]
+        );
+        // r3 at step 1: velocity 0.1, acceleration 0, action change 0.5, jerk 0.5 - 0 ... by hand:
+        let v = 0.1f32;
+        let acc = 0.0f32;
+        let da = 0.5f32 * 0.5;
+        let want3 = -(v * v) - acc - da;
+        assert!(
+            (r.components[1][2] - want3).abs() < 1e-6,
+            "{} vs {want3}",
+            r.components[1][2]
+        );
+        // r3 at step 2: velocity 0, acceleration -0.1, action change -0.5, second difference 0 - 2·0.5 + 0.
+        let want3 = -(0.1f32 * 0.1) - 0.25 - 1.0;
+        assert!(
+            (r.components[2][2] - want3).abs() < 1e-6,
+            "{} vs {want3}",
+            r.components[2][2]
+        );
+        // r4 = 1 everywhere for a success.
+        assert!(r.components.iter().all(|c| c[3] == 1.0));
+        // Sparse: the last 3 steps; sub-goal sparse adds the sub-goals.
+        assert_eq!(r.sparse, vec![0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        assert_eq!(r.subgoal_sparse, vec![0.0, 0.0, 1.0, 1.0, 2.0, 2.0]);
+    }
+
+    #[test]
+    fn a_failure_gets_no_completion_or_sparse_reward() {
+        let (states, actions, frames) = traj_data();
+        let (mean, std) = (vec![0.0; 12], vec![1.0; 12]);
+        let traj = Trajectory {
+            states: &states,
+            actions: &actions,
+            cameras: vec![&frames],
+            success: false,
+            fps: 10.0,
+            state_mean: &mean,
+            state_std: &std,
+        };
+        let r = episode_rewards(&traj, &cfg());
+        assert!(r.components.iter().all(|c| c[3] == 0.0));
+        assert!(r.sparse.iter().all(|v| *v == 0.0));
+        assert_eq!(r.subgoal_sparse.iter().sum::<f32>(), 3.0);
+    }
+
+    #[test]
+    fn returns_to_go_sum_the_future_and_modes_have_their_shapes() {
+        assert_eq!(return_to_go(&[1.0, 2.0, 3.0]), vec![6.0, 5.0, 3.0]);
+        let d = discounted_return(&[1.0, 1.0, 1.0], 0.9);
+        assert!((d[0] - 2.71).abs() < 1e-6 && (d[2] - 1.0).abs() < 1e-6);
+        let (states, actions, frames) = traj_data();
+        let (mean, std) = (vec![0.0; 12], vec![1.0; 12]);
+        let traj = Trajectory {
+            states: &states,
+            actions: &actions,
+            cameras: vec![&frames],
+            success: true,
+            fps: 10.0,
+            state_mean: &mean,
+            state_std: &std,
+        };
+        let c = cfg();
+        let r = episode_rewards(&traj, &c);
+        let full = rtg_for_mode(&r, &c, RewardMode::DenseFull);
+        let single = rtg_for_mode(&r, &c, RewardMode::DenseSingle);
+        assert_eq!((full[0].len(), single[0].len()), (5, 1));
+        for t in 0..6 {
+            assert!((full[t][0] - single[t][0]).abs() < 1e-5);
+            assert!(
+                (full[t][1..].iter().sum::<f32>() - full[t][0]).abs() < 1e-4,
+                "components add up to the total"
+            );
+        }
+        assert_eq!(rtg_for_mode(&r, &c, RewardMode::Sparse)[0], vec![3.0]);
+        assert_eq!(
+            rtg_for_mode(&r, &c, RewardMode::SubgoalSparse)[0],
+            vec![6.0]
+        );
+        // Dropping r4 ("w/o r4") lowers a successful episode's return by 0.1 per remaining step.
+        let mut no_r4 = c.clone();
+        no_r4.use_components[3] = false;
+        let g = rtg_for_mode(&r, &no_r4, RewardMode::DenseSingle);
+        assert!((single[0][0] - g[0][0] - 0.6).abs() < 1e-5);
+        // Length normalisation scales a 6-step episode's returns to a 64-step horizon.
+        let norm = RewardConfig {
+            length_normalize: 64.0,
+            ..c.clone()
+        };
+        let gn = rtg_for_mode(&r, &norm, RewardMode::DenseSingle);
+        assert!((gn[0][0] - single[0][0] * 64.0 / 6.0).abs() < 1e-3);
+    }
+}

@@ -1,0 +1,174 @@
+//! The reward pass over a dataset: columns, idempotence, failures that leave data intact, and
+//! returns that tell expert from noisy from failed data.
+
+use std::collections::BTreeMap;
+
+use reinbot_data::collect::{Recipe, collect};
+use reinbot_data::lerobot::LeRobotDataset;
+use reinbot_data::{Column, Source};
+use reinbot_reward::dataset::{COMPONENTS, RTG, SUBGOAL_INDEX, reward_dataset, summarise};
+use reinbot_reward::reward::RewardConfig;
+
+fn mixed(dir: &std::path::Path) -> std::path::PathBuf {
+    let mut r = Recipe::builtin("tiny").unwrap();
+    r.sim.static_camera = [48, 48];
+    r.sim.gripper_camera = [32, 32];
+    r.tasks = vec![
+        "open_drawer".into(),
+        "lift_red_block_table".into(),
+        "turn_on_led".into(),
+        "push_blue_block_left".into(),
+    ];
+    r.expert_per_task = 3;
+    r.noisy_per_task = 3;
+    r.noise_levels = vec![0.2, 0.9];
+    r.play_chains = 1;
+    let out = dir.join("mixed");
+    collect(&r, &out, 0, false, &|_, _| {}).unwrap();
+    out
+}
+
+fn tree_bytes(root: &std::path::Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(
+                    p.strip_prefix(root).unwrap().display().to_string(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_reward_pass_adds_columns_once_and_returns_order_expert_noisy_failed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = mixed(tmp.path());
+    let cfg = RewardConfig::default();
+    let s = reward_dataset(&root, &cfg, false, 0, &|_, _| {}).unwrap();
+    assert!(s.computed && s.frames > 0);
+    let ds = LeRobotDataset::open(&root).unwrap();
+    let ep = ds.read_episode(0).unwrap();
+    assert_eq!(ep.columns[COMPONENTS].dim(), 4);
+    assert_eq!(ep.columns[RTG].dim(), 5);
+    let Column::I64(seg) = &ep.columns[SUBGOAL_INDEX] else {
+        panic!("sub-goal index is int64")
+    };
+    assert_eq!(seg[0], 1);
+    assert!(seg.windows(2).all(|w| w[1] >= w[0]));
+    // RTG decreases by the reward of each step: g_t - g_{t+1} = r_t.
+    let rtg = &ep.columns[RTG];
+    let reward = &ep.columns["next.reward"];
+    for t in 0..ep.len() - 1 {
+        assert!((rtg.row(t)[0] - rtg.row(t + 1)[0] - reward.row(t)[0]).abs() < 1e-3);
+    }
+    // Idempotent: a second run with the same config changes nothing.
+    let before = tree_bytes(&root);
+    assert!(
+        !reward_dataset(&root, &cfg, false, 0, &|_, _| {})
+            .unwrap()
+            .computed
+    );
+    assert_eq!(before, tree_bytes(&root));
+    // --force recomputes to the same values.
+    assert!(
+        reward_dataset(&root, &cfg, true, 1, &|_, _| {})
+            .unwrap()
+            .computed
+    );
+    assert_eq!(
+        LeRobotDataset::open(&root)
+            .unwrap()
+            .read_episode(0)
+            .unwrap(),
+        ep
+    );
+
+    // Mean return per task: expert > noisy > failed wherever both are present.
+    let summary = summarise(&root).unwrap();
+    let mut compared = 0;
+    for (task, by_src) in &summary.by_task {
+        let mean = |s: &str| by_src.get(s).map(|x| x.mean);
+        for (hi, lo) in [
+            ("expert", "noisy"),
+            ("noisy", "failed"),
+            ("expert", "failed"),
+        ] {
+            if let (Some(a), Some(b)) = (mean(hi), mean(lo)) {
+                assert!(a > b, "{task}: {hi} {a:.3} should beat {lo} {b:.3}");
+                compared += 1;
+            }
+        }
+    }
+    assert!(
+        compared >= 4,
+        "too few comparisons: {:?}",
+        summary.by_task.keys()
+    );
+    let dense = &summary.by_source["dense"];
+    assert!(dense["expert"].mean > dense["failed"].mean);
+    let _ = Source::Play;
+}
+
+#[test]
+fn a_dataset_without_images_or_proprio_is_refused_and_left_as_it_was() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    let mut w = reinbot_data::DatasetWriter::create(&root, Default::default()).unwrap();
+    let mut ep = reinbot_data::Episode::new("x", Default::default());
+    ep.columns.insert(
+        "observation.state".into(),
+        Column::F32 {
+            dim: 12,
+            values: vec![0.0; 36],
+        },
+    );
+    ep.columns.insert(
+        "action".into(),
+        Column::F32 {
+            dim: 5,
+            values: vec![0.0; 15],
+        },
+    );
+    w.add(&ep).unwrap();
+    w.finish().unwrap();
+    let before = tree_bytes(&root);
+    let err = reward_dataset(&root, &RewardConfig::default(), false, 0, &|_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("camera images"), "{err}");
+    assert_eq!(before, tree_bytes(&root), "nothing written");
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        1,
+        "no temporary left behind"
+    );
+
+    let root2 = tmp.path().join("ds2");
+    let mut w = reinbot_data::DatasetWriter::create(&root2, Default::default()).unwrap();
+    let mut ep = reinbot_data::Episode::new("x", Default::default());
+    ep.columns.insert(
+        "action".into(),
+        Column::F32 {
+            dim: 5,
+            values: vec![0.0; 15],
+        },
+    );
+    ep.images.insert(
+        "observation.images.static".into(),
+        vec![reinbot_sim::Image::new(8, 8); 3],
+    );
+    w.add(&ep).unwrap();
+    w.finish().unwrap();
+    let err = reward_dataset(&root2, &RewardConfig::default(), false, 0, &|_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("observation.state"), "{err}");
+}

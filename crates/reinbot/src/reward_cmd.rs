@@ -1,0 +1,289 @@
+//! `reinbot reward ...`
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use reinbot_reward::dataset::{bench, reward_dataset, summarise};
+use reinbot_reward::metrics::{mse, ssim};
+use reinbot_reward::orb::{OrbConfig, orb_match};
+use reinbot_reward::reward::RewardConfig;
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct RewardArgs {
+    #[command(subcommand)]
+    command: Option<RewardCommand>,
+    /// Dataset to compute rewards, sub-goals and returns-to-go for (stored as columns).
+    dir: Option<PathBuf>,
+    /// Reward config (TOML, fields of RewardConfig); the paper's defaults otherwise.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Recompute even if the dataset has rewards under the same config.
+    #[arg(long)]
+    force: bool,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    workers: usize,
+    /// Print return statistics per data source and task.
+    #[arg(long)]
+    summary: bool,
+    /// Draw this episode's joints, sub-goals and reward components, and the return histogram
+    /// by data source, as PNGs under --out.
+    #[arg(long, value_name = "EPISODE")]
+    plot: Option<usize>,
+    /// Where --plot writes its figures.
+    #[arg(long, default_value = "plots")]
+    out: PathBuf,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Subcommand)]
+pub enum RewardCommand {
+    /// MSE, SSIM and ORB similarity of two images.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reward-pass throughput (frames/s) on one thread and on all of them.
+    Bench {
+        dir: PathBuf,
+        #[arg(long, default_value_t = 40)]
+        episodes: usize,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn load_png(path: &Path) -> Result<reinbot_sim::Image> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    reinbot_data::image::decode_png(&bytes)
+        .map_err(|e| anyhow::anyhow!("{}: not a readable PNG: {e}", path.display()))
+}
+
+fn load_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
+    match path {
+        None => Ok(RewardConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading reward config {}", p.display()))?;
+            toml::from_str(&text).with_context(|| {
+                format!(
+                    "parsing reward config {} (fields of RewardConfig)",
+                    p.display()
+                )
+            })
+        }
+    }
+}
+
+pub fn run(args: RewardArgs) -> Result<()> {
+    match args.command {
+        Some(RewardCommand::Compare { a, b, json }) => {
+            let (ia, ib) = (load_png(&a)?, load_png(&b)?);
+            anyhow::ensure!(
+                ia.width == ib.width && ia.height == ib.height,
+                "{} is {}x{} but {} is {}x{}: compare images of one size",
+                a.display(),
+                ia.width,
+                ia.height,
+                b.display(),
+                ib.width,
+                ib.height
+            );
+            let orb = orb_match(&ia, &ib, &OrbConfig::default());
+            let v = serde_json::json!({"mse": mse(&ia, &ib), "ssim": ssim(&ia, &ib), "orb": orb.ratio, "orb_keypoints": [orb.kp_a, orb.kp_b], "orb_matches": orb.matches});
+            if json {
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            } else {
+                println!(
+                    "mse {:.6}  ssim {:.4}  orb {:.3} ({} matches of {}/{} keypoints)",
+                    v["mse"].as_f64().unwrap_or(0.0),
+                    v["ssim"].as_f64().unwrap_or(0.0),
+                    orb.ratio,
+                    orb.matches,
+                    orb.kp_a,
+                    orb.kp_b
+                );
+            }
+        }
+        Some(RewardCommand::Bench {
+            dir,
+            episodes,
+            json,
+        }) => {
+            let cfg = RewardConfig::default();
+            let (frames, one) = bench(&dir, &cfg, 1, episodes)?;
+            let threads = rayon::current_num_threads();
+            let (_, all) = bench(&dir, &cfg, threads, episodes)?;
+            let v = serde_json::json!({"frames": frames, "frames_per_s_1_thread": one, "threads": threads, "frames_per_s_all_threads": all, "speedup": all / one});
+            if json {
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            } else {
+                println!(
+                    "reward pass over {frames} frames: {one:.0} frames/s on 1 thread, {all:.0} frames/s on {threads} ({:.2}x)",
+                    all / one
+                );
+            }
+        }
+        None => {
+            let dir = args.dir.context(
+                "give a dataset directory (`reinbot reward DIR`) or a subcommand (compare, bench)",
+            )?;
+            let cfg = load_config(&args.config)?;
+            let bar = ProgressBar::new(1);
+            bar.set_style(
+                ProgressStyle::with_template("reward [{bar:30}] {pos}/{len} episodes, eta {eta}")
+                    .expect("static template")
+                    .progress_chars("=> "),
+            );
+            let s = reward_dataset(&dir, &cfg, args.force, args.workers, &|done, total| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            })
+            .with_context(|| format!("computing rewards for {}", dir.display()))?;
+            bar.finish_and_clear();
+            if !args.json || !args.summary {
+                if s.computed {
+                    eprintln!(
+                        "{}: rewards for {} episodes, {} frames in {:.1} s ({:.0} frames/s)",
+                        dir.display(),
+                        s.episodes,
+                        s.frames,
+                        s.seconds,
+                        s.frames_per_s
+                    );
+                } else {
+                    eprintln!(
+                        "{}: rewards already computed with this config (--force recomputes)",
+                        dir.display()
+                    );
+                }
+            }
+            if let Some(e) = args.plot {
+                for path in plot(&dir, e, &args.out, &cfg)? {
+                    eprintln!("wrote {}", path.display());
+                }
+            }
+            if args.summary {
+                let sum = summarise(&dir)?;
+                if args.json {
+                    let v = serde_json::json!({"by_source": sum.by_source, "by_task": sum.by_task});
+                    println!("{}", serde_json::to_string_pretty(&v)?);
+                } else {
+                    println!(
+                        "{:<16} {:<10} {:>8} {:>9} {:>8}",
+                        "mode", "source", "episodes", "mean g0", "std"
+                    );
+                    for (mode, by) in &sum.by_source {
+                        for (src, st) in by {
+                            println!(
+                                "{:<16} {:<10} {:>8} {:>9.3} {:>8.3}",
+                                mode, src, st.episodes, st.mean, st.std
+                            );
+                        }
+                    }
+                }
+            } else if args.json {
+                println!("{}", serde_json::to_string_pretty(&s)?);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes `episode_<e>.png` and `rtg_by_source.png` under `out`.
+fn plot(dir: &Path, e: usize, out: &Path, cfg: &RewardConfig) -> Result<Vec<PathBuf>> {
+    use reinbot_data::Column;
+    use reinbot_reward::dataset::{COMPONENTS, IS_SUBGOAL};
+    use reinbot_reward::plot::{episode_figure, histogram_figure};
+    let ds = reinbot_data::LeRobotDataset::open(dir)?;
+    let ep = ds.read_episode(e)?;
+    let comps = match ep.columns.get(COMPONENTS) {
+        Some(Column::F32 { values, .. }) => values
+            .chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect::<Vec<_>>(),
+        _ => anyhow::bail!(
+            "{}: episode {e} has no `{COMPONENTS}` column; run `reinbot reward {}` first",
+            dir.display(),
+            dir.display()
+        ),
+    };
+    let total: Vec<f32> = ep
+        .columns
+        .get("next.reward")
+        .map(|c| (0..c.len()).map(|t| c.row(t)[0]).collect())
+        .unwrap_or_default();
+    let subgoals: Vec<usize> = match ep.columns.get(IS_SUBGOAL) {
+        Some(Column::Bool(v)) => v
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b)
+            .map(|(t, _)| t)
+            .collect(),
+        _ => Vec::new(),
+    };
+    let [j0, j1] = cfg.subgoals.joints;
+    let state = ep
+        .columns
+        .get("observation.state")
+        .context("no observation.state column")?;
+    let joints: Vec<Vec<f32>> = (0..state.len())
+        .map(|t| {
+            let r = state.row(t);
+            r[j0.min(r.len())..j1.min(r.len())].to_vec()
+        })
+        .collect();
+    // reinbot-sim's gantry joints have names; other robots get indices.
+    let sim_names = ["joint x", "joint y", "joint z", "joint yaw"];
+    let names: Vec<String> = (j0..j1)
+        .map(|j| {
+            if state.dim() == reinbot_sim::ROBOT_OBS_DIM && (7..11).contains(&j) {
+                sim_names[j - 7].to_string()
+            } else {
+                format!("state[{j}]")
+            }
+        })
+        .collect();
+    let name_refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+    let title = format!(
+        "episode {e}: {} ({}{}, {} steps, {} sub-goals)",
+        if ep.instruction.is_empty() {
+            "unlabeled play"
+        } else {
+            &ep.instruction
+        },
+        ep.meta.source.name(),
+        if ep.meta.success {
+            ", success"
+        } else {
+            ", failure"
+        },
+        ep.len(),
+        subgoals.len()
+    );
+    let fig = episode_figure(&title, &joints, &name_refs, &subgoals, &comps, &total);
+    let ep_path = out.join(format!("episode_{e}.png"));
+    reinbot_sim::image_io::write_png(&ep_path, &fig)?;
+    let sum = summarise(dir)?;
+    let mut groups: std::collections::BTreeMap<String, Vec<f64>> =
+        std::collections::BTreeMap::new();
+    for (src, g) in sum.episode_returns {
+        groups.entry(src).or_default().push(g);
+    }
+    let groups: Vec<(String, Vec<f64>)> = groups.into_iter().collect();
+    let hist = histogram_figure(
+        &format!("return-to-go g0 by data source ({})", dir.display()),
+        "g0 (dense, length-normalised)",
+        &groups,
+        30,
+    );
+    let hist_path = out.join("rtg_by_source.png");
+    reinbot_sim::image_io::write_png(&hist_path, &hist)?;
+    Ok(vec![ep_path, hist_path])
+}
