@@ -71,6 +71,20 @@ impl DataError {
     }
 }
 
+/// Like [`io_error`], but a file that is not there is reported as missing.
+pub(crate) fn open_error(path: &std::path::Path) -> impl Fn(std::io::Error) -> DataError + '_ {
+    move |source| match source.kind() {
+        std::io::ErrorKind::NotFound => DataError::Missing {
+            file: path.display().to_string(),
+            what: "the file".into(),
+        },
+        _ => DataError::Io {
+            path: path.display().to_string(),
+            source,
+        },
+    }
+}
+
 pub(crate) fn io_error(path: &std::path::Path) -> impl Fn(std::io::Error) -> DataError + '_ {
     move |source| DataError::Io {
         path: path.display().to_string(),

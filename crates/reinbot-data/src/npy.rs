@@ -148,32 +148,14 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Npy, DataError> {
 }
 
 pub fn read(path: &Path) -> Result<Npy, DataError> {
-    let bytes = std::fs::read(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => DataError::Missing {
-            file: path.display().to_string(),
-            what: "the file".into(),
-        },
-        _ => DataError::Io {
-            path: path.display().to_string(),
-            source: e,
-        },
-    })?;
+    let bytes = std::fs::read(path).map_err(crate::open_error(path))?;
     parse(&bytes, &path.display().to_string())
 }
 
 /// Reads the named arrays of an `.npz` (a zip of `.npy` files).
 pub fn read_npz(path: &Path, keys: &[&str]) -> Result<Vec<Npy>, DataError> {
     let name = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => DataError::Missing {
-            file: name.clone(),
-            what: "the file".into(),
-        },
-        _ => DataError::Io {
-            path: name.clone(),
-            source: e,
-        },
-    })?;
+    let file = std::fs::File::open(path).map_err(crate::open_error(path))?;
     let mut zip =
         zip::ZipArchive::new(file).map_err(|e| bad(&name, format!("not an .npz archive: {e}")))?;
     keys.iter()

@@ -163,6 +163,26 @@ fn recorded_config(root: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&text).ok()
 }
 
+/// Per-dimension mean and std of the proprio state, from `meta/stats.json`.
+fn state_normalisation(
+    ds: &LeRobotDataset,
+    root: &Path,
+) -> Result<(Vec<f32>, Vec<f32>), RewardError> {
+    let stats = ds.stats(STATE).ok_or_else(|| RewardError::Missing {
+        file: root.join("meta/stats.json").display().to_string(),
+        what: format!("statistics of `{STATE}`"),
+    })?;
+    let f32s = |v: &[f64]| v.iter().map(|x| *x as f32).collect();
+    Ok((f32s(&stats.mean), f32s(&stats.std)))
+}
+
+fn worker_pool(threads: usize) -> Result<rayon::ThreadPool, RewardError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| DataError::Invalid(format!("cannot start {threads} workers: {e}")).into())
+}
+
 /// Computes rewards for every episode of the dataset at `root` and stores them in it.
 /// `workers = 0` uses every core; `tick(done, total)` reports episodes done.
 pub fn reward_dataset(
@@ -183,18 +203,9 @@ pub fn reward_dataset(
             computed: false,
         });
     }
-    let info_file = root.join("meta/stats.json").display().to_string();
-    let stats = ds.stats(STATE).ok_or_else(|| RewardError::Missing {
-        file: info_file,
-        what: format!("statistics of `{STATE}`"),
-    })?;
-    let mean: Vec<f32> = stats.mean.iter().map(|v| *v as f32).collect();
-    let std: Vec<f32> = stats.std.iter().map(|v| *v as f32).collect();
+    let (mean, std) = state_normalisation(&ds, root)?;
     let fps = ds.fps() as f32;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(workers)
-        .build()
-        .map_err(|e| DataError::Invalid(format!("cannot start {workers} workers: {e}")))?;
+    let pool = worker_pool(workers)?;
     let start = std::time::Instant::now();
     let robot_type = ds.info().robot_type.clone().unwrap_or_default();
     // Written next to the dataset, then renamed over it.
@@ -366,17 +377,9 @@ pub fn bench(
     let episodes: Vec<Episode> = (0..n)
         .map(|i| ds.read_episode(i))
         .collect::<Result<_, _>>()?;
-    let stats = ds.stats(STATE).ok_or_else(|| RewardError::Missing {
-        file: root.display().to_string(),
-        what: format!("statistics of `{STATE}`"),
-    })?;
-    let mean: Vec<f32> = stats.mean.iter().map(|v| *v as f32).collect();
-    let std: Vec<f32> = stats.std.iter().map(|v| *v as f32).collect();
+    let (mean, std) = state_normalisation(&ds, root)?;
     let fps = ds.fps() as f32;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| DataError::Invalid(format!("cannot start {threads} workers: {e}")))?;
+    let pool = worker_pool(threads)?;
     let frames: usize = episodes.iter().map(|e| e.len()).sum();
     let start = std::time::Instant::now();
     pool.install(|| {

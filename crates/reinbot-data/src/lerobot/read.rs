@@ -47,16 +47,7 @@ pub struct LeRobotDataset {
 }
 
 fn read_json(path: &Path) -> Result<Value, DataError> {
-    let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => DataError::Missing {
-            file: path.display().to_string(),
-            what: "the file".into(),
-        },
-        _ => DataError::Io {
-            path: path.display().to_string(),
-            source: e,
-        },
-    })?;
+    let text = std::fs::read_to_string(path).map_err(crate::open_error(path))?;
     serde_json::from_str(&text).map_err(|e| DataError::Json {
         file: path.display().to_string(),
         message: e.to_string(),
@@ -64,16 +55,7 @@ fn read_json(path: &Path) -> Result<Value, DataError> {
 }
 
 fn read_parquet(path: &Path, projection: Option<&[&str]>) -> Result<Vec<RecordBatch>, DataError> {
-    let file = File::open(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => DataError::Missing {
-            file: path.display().to_string(),
-            what: "the file".into(),
-        },
-        _ => DataError::Io {
-            path: path.display().to_string(),
-            source: e,
-        },
-    })?;
+    let file = File::open(path).map_err(crate::open_error(path))?;
     let mut builder =
         ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| DataError::parquet(path, e))?;
     if let Some(cols) = projection {
