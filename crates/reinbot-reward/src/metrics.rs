@@ -100,62 +100,97 @@ fn filter(
     }
 }
 
-/// SSIM of two single-channel [0, 1] planes.
-pub fn ssim_plane(a: &[f64], b: &[f64], w: usize, h: usize) -> f64 {
-    let kernel = gaussian_kernel();
-    let (c1, c2) = ((K1 * 1.0).powi(2), (K2 * 1.0).powi(2));
-    let mut tmp = Vec::new();
-    let mut f = |p: &[f64]| {
-        let mut out = Vec::new();
-        filter(p, w, h, &kernel, &mut tmp, &mut out);
-        out
-    };
-    let ux = f(a);
-    let uy = f(b);
-    let uxx = f(&a.iter().map(|v| v * v).collect::<Vec<_>>());
-    let uyy = f(&b.iter().map(|v| v * v).collect::<Vec<_>>());
-    let uxy = f(&a.iter().zip(b).map(|(x, y)| x * y).collect::<Vec<_>>());
-    let pad = kernel.len() / 2;
-    let (mut sum, mut n) = (0.0, 0usize);
-    for y in pad..h.saturating_sub(pad) {
-        for x in pad..w.saturating_sub(pad) {
-            let i = y * w + x;
-            let vx = uxx[i] - ux[i] * ux[i];
-            let vy = uyy[i] - uy[i] * uy[i];
-            let vxy = uxy[i] - ux[i] * uy[i];
-            let s = ((2.0 * ux[i] * uy[i] + c1) * (2.0 * vxy + c2))
-                / ((ux[i] * ux[i] + uy[i] * uy[i] + c1) * (vx + vy + c2));
-            sum += s;
-            n += 1;
-        }
+/// One image's side of SSIM, computed once: its planes and their local means and second
+/// moments. A sub-goal frame is compared with every frame of its segment.
+pub struct SsimReference {
+    w: usize,
+    h: usize,
+    /// Per channel: plane, filtered plane, filtered squared plane.
+    channels: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+}
+
+fn planes(img: &Image) -> Vec<Vec<f64>> {
+    (0..3)
+        .map(|c| {
+            img.data
+                .iter()
+                .skip(c)
+                .step_by(3)
+                .map(|v| *v as f64 / 255.0)
+                .collect()
+        })
+        .collect()
+}
+
+impl SsimReference {
+    pub fn new(img: &Image) -> Self {
+        let (w, h) = (img.width as usize, img.height as usize);
+        let kernel = gaussian_kernel();
+        let (mut tmp, mut u, mut uu) = (Vec::new(), Vec::new(), Vec::new());
+        let channels = planes(img)
+            .into_iter()
+            .map(|p| {
+                filter(&p, w, h, &kernel, &mut tmp, &mut u);
+                let sq: Vec<f64> = p.iter().map(|v| v * v).collect();
+                filter(&sq, w, h, &kernel, &mut tmp, &mut uu);
+                (p, u.clone(), uu.clone())
+            })
+            .collect();
+        Self { w, h, channels }
     }
-    if n == 0 { 1.0 } else { sum / n as f64 }
+
+    /// SSIM of `a` against this reference (the mean over channels).
+    pub fn ssim(&self, a: &Image) -> f64 {
+        assert!(
+            a.width as usize == self.w && a.height as usize == self.h,
+            "images differ in size"
+        );
+        let kernel = gaussian_kernel();
+        let (c1, c2) = ((K1 * 1.0).powi(2), (K2 * 1.0).powi(2));
+        let (w, h) = (self.w, self.h);
+        let (mut tmp, mut ux, mut uxx, mut uxy) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let pad = kernel.len() / 2;
+        let mut total = 0.0;
+        for (pa, (pb, uy, uyy)) in planes(a).iter().zip(&self.channels) {
+            filter(pa, w, h, &kernel, &mut tmp, &mut ux);
+            filter(
+                &pa.iter().map(|v| v * v).collect::<Vec<_>>(),
+                w,
+                h,
+                &kernel,
+                &mut tmp,
+                &mut uxx,
+            );
+            filter(
+                &pa.iter().zip(pb).map(|(x, y)| x * y).collect::<Vec<_>>(),
+                w,
+                h,
+                &kernel,
+                &mut tmp,
+                &mut uxy,
+            );
+            let (mut sum, mut n) = (0.0, 0usize);
+            for y in pad..h.saturating_sub(pad) {
+                for x in pad..w.saturating_sub(pad) {
+                    let i = y * w + x;
+                    let vx = uxx[i] - ux[i] * ux[i];
+                    let vy = uyy[i] - uy[i] * uy[i];
+                    let vxy = uxy[i] - ux[i] * uy[i];
+                    sum += ((2.0 * ux[i] * uy[i] + c1) * (2.0 * vxy + c2))
+                        / ((ux[i] * ux[i] + uy[i] * uy[i] + c1) * (vx + vy + c2));
+                    n += 1;
+                }
+            }
+            total += if n == 0 { 1.0 } else { sum / n as f64 };
+        }
+        total / 3.0
+    }
 }
 
 /// SSIM of RGB images: the mean of the per-channel SSIMs (scikit-image's `channel_axis=-1`).
 pub fn ssim(a: &Image, b: &Image) -> f64 {
     assert_same_size(a, b);
-    let (w, h) = (a.width as usize, a.height as usize);
-    (0..3)
-        .map(|c| {
-            let pa: Vec<f64> = a
-                .data
-                .iter()
-                .skip(c)
-                .step_by(3)
-                .map(|v| *v as f64 / 255.0)
-                .collect();
-            let pb: Vec<f64> = b
-                .data
-                .iter()
-                .skip(c)
-                .step_by(3)
-                .map(|v| *v as f64 / 255.0)
-                .collect();
-            ssim_plane(&pa, &pb, w, h)
-        })
-        .sum::<f64>()
-        / 3.0
+    SsimReference::new(b).ssim(a)
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 use reinbot_sim::Image;
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::{mse, ssim};
+use crate::metrics::{SsimReference, mse};
 use crate::orb::{Descriptor, OrbConfig, detect_and_describe, orb_match_described};
 use crate::subgoal::{SubgoalConfig, detect, segment_of};
 
@@ -166,6 +166,16 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
                 .collect()
         })
         .collect();
+    let goal_ssim: Vec<Vec<SsimReference>> = traj
+        .cameras
+        .iter()
+        .map(|frames| {
+            subgoals
+                .iter()
+                .map(|g| SsimReference::new(&frames[*g]))
+                .collect()
+        })
+        .collect();
     let norm: Vec<Vec<f32>> = traj
         .states
         .iter()
@@ -183,7 +193,7 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
         for (c, frames) in traj.cameras.iter().enumerate() {
             let (o, o_star) = (&frames[t], &frames[g]);
             img_mse += (-mse(o, o_star) as f32).exp();
-            img_ssim += (ssim(o, o_star) as f32 - 1.0).exp();
+            img_ssim += (goal_ssim[c][seg[t]].ssim(o) as f32 - 1.0).exp();
             let orb = if t == g {
                 1.0
             } else {
