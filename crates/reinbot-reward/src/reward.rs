@@ -367,6 +367,26 @@ mod tests {
         (states, actions, frames)
     }
 
+    const MEAN: [f32; 12] = [0.0; 12];
+    const STD: [f32; 12] = [1.0; 12];
+
+    fn trajectory<'a>(
+        states: &'a [Vec<f32>],
+        actions: &'a [Vec<f32>],
+        frames: &'a [Image],
+        success: bool,
+    ) -> Trajectory<'a> {
+        Trajectory {
+            states,
+            actions,
+            cameras: vec![frames],
+            success,
+            fps: 10.0,
+            state_mean: &MEAN,
+            state_std: &STD,
+        }
+    }
+
     fn cfg() -> RewardConfig {
         RewardConfig {
             subgoals: SubgoalConfig {
@@ -382,16 +402,7 @@ mod tests {
     #[test]
     fn each_component_has_its_hand_computed_value() {
         let (states, actions, frames) = traj_data();
-        let (mean, std) = (vec![0.0; 12], vec![1.0; 12]);
-        let traj = Trajectory {
-            states: &states,
-            actions: &actions,
-            cameras: vec![&frames],
-            success: true,
-            fps: 10.0,
-            state_mean: &mean,
-            state_std: &std,
-        };
+        let traj = trajectory(&states, &actions, &frames, true);
         let r = episode_rewards(&traj, &cfg());
         assert_eq!(r.subgoals, vec![2, 4, 5]);
         assert_eq!(r.segment, vec![1, 1, 1, 2, 2, 3]);
@@ -440,16 +451,7 @@ mod tests {
     #[test]
     fn a_failure_gets_no_completion_or_sparse_reward() {
         let (states, actions, frames) = traj_data();
-        let (mean, std) = (vec![0.0; 12], vec![1.0; 12]);
-        let traj = Trajectory {
-            states: &states,
-            actions: &actions,
-            cameras: vec![&frames],
-            success: false,
-            fps: 10.0,
-            state_mean: &mean,
-            state_std: &std,
-        };
+        let traj = trajectory(&states, &actions, &frames, false);
         let r = episode_rewards(&traj, &cfg());
         assert!(r.components.iter().all(|c| c[3] == 0.0));
         assert!(r.sparse.iter().all(|v| *v == 0.0));
@@ -462,16 +464,7 @@ mod tests {
         let d = discounted_return(&[1.0, 1.0, 1.0], 0.9);
         assert!((d[0] - 2.71).abs() < 1e-6 && (d[2] - 1.0).abs() < 1e-6);
         let (states, actions, frames) = traj_data();
-        let (mean, std) = (vec![0.0; 12], vec![1.0; 12]);
-        let traj = Trajectory {
-            states: &states,
-            actions: &actions,
-            cameras: vec![&frames],
-            success: true,
-            fps: 10.0,
-            state_mean: &mean,
-            state_std: &std,
-        };
+        let traj = trajectory(&states, &actions, &frames, true);
         let c = cfg();
         let r = episode_rewards(&traj, &c);
         let full = rtg_for_mode(&r, &c, RewardMode::DenseFull);
