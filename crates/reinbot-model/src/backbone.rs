@@ -5,7 +5,7 @@
 use burn::nn::{Embedding, EmbeddingConfig, LayerNorm, LayerNormConfig};
 use burn::prelude::*;
 
-use crate::block::{Block, BlockConfig};
+use crate::block::{Activation, Block, BlockConfig};
 use crate::config::BackboneConfig;
 use crate::layout::TokenLayout;
 
@@ -25,6 +25,7 @@ impl BackboneConfig {
                     BlockConfig::new(self.hidden, self.heads)
                         .with_mlp_ratio(self.mlp_ratio)
                         .with_dropout(self.dropout)
+                        .with_activation(Activation::Relu)
                         .init(device)
                 })
                 .collect(),

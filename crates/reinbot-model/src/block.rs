@@ -1,8 +1,27 @@
-//! A GPT-2 block: pre-norm masked self-attention and a ReLU MLP, each with a residual.
+//! A pre-norm transformer block: `x + attn(ln(x)); x + mlp(ln(x))`. GPT-2 style with ReLU in the
+//! backbone (DESIGN.md §3), GELU in the ViT and the heads.
 
-use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
 use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
+use burn::tensor::activation::{gelu, relu};
+use serde::{Deserialize, Serialize};
+
+use crate::attention::{Attention, AttentionConfig};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Activation {
+    Relu,
+    Gelu,
+}
+
+impl Activation {
+    pub fn apply<const D: usize>(self, x: Tensor<D>) -> Tensor<D> {
+        match self {
+            Activation::Relu => relu(x),
+            Activation::Gelu => gelu(x),
+        }
+    }
+}
 
 #[derive(Config, Debug)]
 pub struct BlockConfig {
@@ -10,12 +29,12 @@ pub struct BlockConfig {
     pub heads: usize,
     #[config(default = 4)]
     pub mlp_ratio: usize,
-    #[config(default = 0.1)]
+    #[config(default = 0.0)]
     pub dropout: f64,
+    #[config(default = "Activation::Gelu")]
+    pub activation: Activation,
 }
 
-/// `x + attn(ln(x)); x + mlp(ln(x))`.
-///
 /// ```
 /// use burn::prelude::*;
 /// use reinbot_model::block::BlockConfig;
@@ -27,42 +46,70 @@ pub struct BlockConfig {
 #[derive(Module, Debug)]
 pub struct Block {
     ln_attn: LayerNorm,
-    attn: MultiHeadAttention,
+    attn: Attention,
     ln_mlp: LayerNorm,
     fc: Linear,
     proj: Linear,
     dropout: Dropout,
+    #[module(skip)]
+    activation: Activation,
 }
 
 impl BlockConfig {
     pub fn init(&self, device: &Device) -> Block {
         Block {
             ln_attn: LayerNormConfig::new(self.hidden).init(device),
-            attn: MultiHeadAttentionConfig::new(self.hidden, self.heads)
+            attn: AttentionConfig::new(self.hidden, self.heads)
                 .with_dropout(self.dropout)
                 .init(device),
             ln_mlp: LayerNormConfig::new(self.hidden).init(device),
             fc: LinearConfig::new(self.hidden, self.hidden * self.mlp_ratio).init(device),
             proj: LinearConfig::new(self.hidden * self.mlp_ratio, self.hidden).init(device),
             dropout: DropoutConfig::new(self.dropout).init(),
+            activation: self.activation,
         }
     }
 }
 
 impl Block {
-    /// `x`: [batch, tokens, hidden]; `blocked`: [batch, tokens, tokens], true where a token may
-    /// not attend.
+    /// `x`: [batch, tokens, hidden]; `blocked`: [batch or 1, tokens, tokens], true where a token
+    /// may not attend.
     pub fn forward(&self, x: Tensor<3>, blocked: Option<Tensor<3, Bool>>) -> Tensor<3> {
         let h = self.ln_attn.forward(x.clone());
-        let mut input = MhaInput::self_attn(h);
-        if let Some(m) = blocked {
-            input = input.mask_attn(m);
-        }
-        let x = x + self.dropout.forward(self.attn.forward(input).context);
+        let x = x + self
+            .dropout
+            .forward(self.attn.forward(h.clone(), h, blocked));
         let h = self.ln_mlp.forward(x.clone());
-        let h = self
-            .proj
-            .forward(burn::tensor::activation::relu(self.fc.forward(h)));
+        let h = self.proj.forward(self.activation.apply(self.fc.forward(h)));
         x + self.dropout.forward(h)
     }
+}
+
+/// A stack of blocks with a final norm: the transformer every head uses.
+#[derive(Module, Debug)]
+pub struct Stack {
+    blocks: Vec<Block>,
+    ln_out: LayerNorm,
+}
+
+impl Stack {
+    pub fn new(layers: usize, block: &BlockConfig, device: &Device) -> Self {
+        Self {
+            blocks: (0..layers).map(|_| block.init(device)).collect(),
+            ln_out: LayerNormConfig::new(block.hidden).init(device),
+        }
+    }
+
+    pub fn forward(&self, mut x: Tensor<3>, blocked: Option<Tensor<3, Bool>>) -> Tensor<3> {
+        for block in &self.blocks {
+            x = block.forward(x, blocked.clone());
+        }
+        self.ln_out.forward(x)
+    }
+}
+
+/// `[1, n, n]`, true above the diagonal: token i may read tokens ≤ i only.
+pub fn causal_blocked(n: usize, device: &Device) -> Tensor<3, Bool> {
+    let v: Vec<bool> = (0..n * n).map(|i| i % n > i / n).collect();
+    Tensor::<1, Bool>::from_bool(TensorData::new(v, [n * n]), device).reshape([1, n, n])
 }

@@ -1,7 +1,10 @@
 //! Model configuration with named presets: `tiny` (tests), `small` (CPU runs), `paper` (the
-//! published sizes: Appendix Table 3 and DESIGN.md §3).
+//! published sizes: Appendix Table 3 and DESIGN.md §3). Every size and loss weight is a field,
+//! so a TOML file can override any of them.
 
 use serde::{Deserialize, Serialize};
+
+use crate::ModelError;
 
 /// The GPT backbone and the token layout it runs over.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -18,59 +21,473 @@ pub struct BackboneConfig {
     pub history: usize,
 }
 
+/// One camera the policy sees. Images arrive as `[3, height, width]` floats in [0, 1].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Dataset key, e.g. `observation.images.static`.
+    pub key: String,
+    /// `[height, width]`, each a multiple of the ViT's and the image decoder's patch sizes.
+    pub size: [usize; 2],
+}
+
+/// The image encoder: a ViT (CLS + patch tokens) shared by all cameras, each camera with its
+/// own learned position table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionConfig {
+    pub patch: usize,
+    pub width: usize,
+    pub layers: usize,
+    pub heads: usize,
+    pub mlp_ratio: usize,
+    /// Frozen (pretrained, e.g. MAE ViT-B/16): no gradients, features may be cached.
+    pub frozen: bool,
+}
+
+/// GR-1's perceiver resampler: `latents` tokens per camera and frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResamplerConfig {
+    pub latents: usize,
+    pub depth: usize,
+    pub heads: usize,
+    pub head_dim: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TextEncoderKind {
+    /// A learned embedding over hashed words, trained with the policy (default; needs no
+    /// download).
+    Learned,
+    /// Features from a frozen pretrained sentence encoder (MiniLM, CLIP text), computed once
+    /// per distinct instruction outside the network.
+    Pretrained,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TextConfig {
+    pub encoder: TextEncoderKind,
+    /// Hash buckets of the learned encoder (id 0 is padding, 1 the start token).
+    pub vocab: usize,
+    /// Words kept per instruction by the learned encoder.
+    pub max_words: usize,
+    /// Width of a pretrained encoder's features (MiniLM 384, CLIP 512).
+    pub feature_dim: usize,
+}
+
+/// What the proprioceptive state and the action look like.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmbodimentConfig {
+    /// Arm part of the state (GR-1: tcp xyz + euler = 6).
+    pub state_arm_dim: usize,
+    /// Arm part of the action; the gripper adds one binary dimension.
+    pub action_arm_dim: usize,
+    /// Steps per predicted action chunk k (paper: 5).
+    pub chunk: usize,
+    /// Width of an optional low-dimensional scene-state token (None: no token).
+    pub scene_dim: Option<usize>,
+}
+
+/// The RTG decoder P_φ (GR-MG's progress decoder): blocks over the [RTG] outputs, a head to the
+/// RTG vector; its last hidden layer conditions the action decoder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RtgConfig {
+    pub width: usize,
+    pub layers: usize,
+    pub heads: usize,
+    /// Length of the RTG vector (1 for a scalar return, 5 for total + four components).
+    pub dim: usize,
+}
+
+/// The CVAE action decoder P_ω (ACT / GR-MG).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CvaeConfig {
+    pub latent: usize,
+    pub width: usize,
+    pub heads: usize,
+    pub encoder_layers: usize,
+    pub decoder_layers: usize,
+}
+
+/// GR-1's MAE-style future-image decoder P_ν.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImageDecoderConfig {
+    /// [IMAGE] query tokens per camera.
+    pub queries: usize,
+    pub width: usize,
+    pub layers: usize,
+    pub heads: usize,
+    /// Patch size of the predicted frame.
+    pub patch: usize,
+    /// Frames ahead Δ (GR-1: 3).
+    pub future: usize,
+}
+
+/// Loss weights: L = λ·L_RTG + L_arm + w_g·L_gripper + w_i·L_image + β·KL.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossConfig {
+    /// λ.
+    pub rtg: f64,
+    /// Expectile m.
+    pub expectile: f64,
+    pub gripper: f64,
+    pub image: f64,
+    /// β.
+    pub kl: f64,
+    /// Smooth-L1 β of the arm loss.
+    pub smooth_l1_beta: f64,
+}
+
+impl Default for LossConfig {
+    fn default() -> Self {
+        Self {
+            rtg: 0.001,
+            expectile: 0.9,
+            gripper: 0.01,
+            image: 0.1,
+            kl: 1.0,
+            smooth_l1_beta: 1.0,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
     pub preset: String,
     pub backbone: BackboneConfig,
-    /// Cameras (0, 1 or 2); each gives `resampler_latents` patch tokens and a CLS token.
-    pub cameras: usize,
-    /// Perceiver-resampler latents per camera (GR-1: 9).
-    pub resampler_latents: usize,
-    /// Whether the [RTG] query exists (ReinboT) or not (GR-1, "w/o ReturnToGo").
-    pub rtg_query: bool,
-    /// [IMAGE] query tokens per camera (GR-1's MAE-style decoder reads them; inference skips them).
-    pub image_queries: usize,
-    /// An optional low-dimensional scene-state token per timestep.
-    pub scene_token: bool,
+    /// Zero, one or two cameras, in token order.
+    pub cameras: Vec<CameraConfig>,
+    pub vision: VisionConfig,
+    pub resampler: ResamplerConfig,
+    pub text: TextConfig,
+    pub embodiment: EmbodimentConfig,
+    /// The RTG branch; `None` is GR-1 ("w/o ReturnToGo").
+    pub rtg: Option<RtgConfig>,
+    pub cvae: CvaeConfig,
+    /// The future-image decoder; `None` drops it and its [IMAGE] queries.
+    pub image_decoder: Option<ImageDecoderConfig>,
+    #[serde(default)]
+    pub loss: LossConfig,
+}
+
+/// The built-in simulator's cameras at their default sizes.
+fn sim_cameras() -> Vec<CameraConfig> {
+    vec![
+        CameraConfig {
+            key: "observation.images.static".into(),
+            size: [96, 96],
+        },
+        CameraConfig {
+            key: "observation.images.gripper".into(),
+            size: [64, 64],
+        },
+    ]
 }
 
 impl ModelConfig {
+    pub const PRESETS: [&'static str; 3] = ["tiny", "small", "paper"];
+
     pub fn preset(name: &str) -> Option<Self> {
-        let (hidden, layers, heads, history, latents, image_queries) = match name {
-            "tiny" => (32, 2, 2, 4, 3, 2),
-            "small" => (128, 4, 4, 10, 9, 4),
-            "paper" => (384, 12, 12, 10, 9, 9),
+        let cfg = match name {
+            "tiny" => Self {
+                preset: name.into(),
+                backbone: BackboneConfig {
+                    hidden: 32,
+                    layers: 2,
+                    heads: 2,
+                    mlp_ratio: 4,
+                    dropout: 0.0,
+                    history: 4,
+                },
+                cameras: sim_cameras(),
+                vision: VisionConfig {
+                    patch: 16,
+                    width: 32,
+                    layers: 1,
+                    heads: 2,
+                    mlp_ratio: 2,
+                    frozen: false,
+                },
+                resampler: ResamplerConfig {
+                    latents: 3,
+                    depth: 1,
+                    heads: 2,
+                    head_dim: 16,
+                },
+                text: TextConfig {
+                    encoder: TextEncoderKind::Learned,
+                    vocab: 512,
+                    max_words: 12,
+                    feature_dim: 384,
+                },
+                embodiment: EmbodimentConfig {
+                    state_arm_dim: 6,
+                    action_arm_dim: 4,
+                    chunk: 3,
+                    scene_dim: None,
+                },
+                rtg: Some(RtgConfig {
+                    width: 32,
+                    layers: 1,
+                    heads: 2,
+                    dim: 5,
+                }),
+                cvae: CvaeConfig {
+                    latent: 8,
+                    width: 32,
+                    heads: 2,
+                    encoder_layers: 1,
+                    decoder_layers: 1,
+                },
+                image_decoder: Some(ImageDecoderConfig {
+                    queries: 2,
+                    width: 32,
+                    layers: 1,
+                    heads: 2,
+                    patch: 16,
+                    future: 3,
+                }),
+                loss: LossConfig::default(),
+            },
+            "small" => Self {
+                preset: name.into(),
+                backbone: BackboneConfig {
+                    hidden: 128,
+                    layers: 4,
+                    heads: 4,
+                    mlp_ratio: 4,
+                    dropout: 0.1,
+                    history: 10,
+                },
+                cameras: sim_cameras(),
+                vision: VisionConfig {
+                    patch: 16,
+                    width: 96,
+                    layers: 2,
+                    heads: 4,
+                    mlp_ratio: 2,
+                    frozen: false,
+                },
+                resampler: ResamplerConfig {
+                    latents: 9,
+                    depth: 1,
+                    heads: 4,
+                    head_dim: 32,
+                },
+                text: TextConfig {
+                    encoder: TextEncoderKind::Learned,
+                    vocab: 2048,
+                    max_words: 16,
+                    feature_dim: 384,
+                },
+                embodiment: EmbodimentConfig {
+                    state_arm_dim: 6,
+                    action_arm_dim: 4,
+                    chunk: 5,
+                    scene_dim: None,
+                },
+                rtg: Some(RtgConfig {
+                    width: 64,
+                    layers: 2,
+                    heads: 4,
+                    dim: 5,
+                }),
+                cvae: CvaeConfig {
+                    latent: 16,
+                    width: 64,
+                    heads: 4,
+                    encoder_layers: 2,
+                    decoder_layers: 2,
+                },
+                image_decoder: Some(ImageDecoderConfig {
+                    queries: 4,
+                    width: 64,
+                    layers: 1,
+                    heads: 4,
+                    patch: 16,
+                    future: 3,
+                }),
+                loss: LossConfig::default(),
+            },
+            "paper" => Self {
+                preset: name.into(),
+                backbone: BackboneConfig {
+                    hidden: 384,
+                    layers: 12,
+                    heads: 12,
+                    mlp_ratio: 4,
+                    dropout: 0.1,
+                    history: 10,
+                },
+                // GR-1 resizes both cameras to MAE's 224².
+                cameras: sim_cameras()
+                    .into_iter()
+                    .map(|c| CameraConfig {
+                        size: [224, 224],
+                        ..c
+                    })
+                    .collect(),
+                // MAE ViT-B/16, frozen.
+                vision: VisionConfig {
+                    patch: 16,
+                    width: 768,
+                    layers: 12,
+                    heads: 12,
+                    mlp_ratio: 4,
+                    frozen: true,
+                },
+                resampler: ResamplerConfig {
+                    latents: 9,
+                    depth: 3,
+                    heads: 4,
+                    head_dim: 128,
+                },
+                text: TextConfig {
+                    encoder: TextEncoderKind::Pretrained,
+                    vocab: 2048,
+                    max_words: 16,
+                    feature_dim: 512,
+                },
+                embodiment: EmbodimentConfig {
+                    state_arm_dim: 6,
+                    action_arm_dim: 6,
+                    chunk: 5,
+                    scene_dim: None,
+                },
+                rtg: Some(RtgConfig {
+                    width: 128,
+                    layers: 2,
+                    heads: 4,
+                    dim: 5,
+                }),
+                cvae: CvaeConfig {
+                    latent: 32,
+                    width: 128,
+                    heads: 4,
+                    encoder_layers: 4,
+                    decoder_layers: 4,
+                },
+                image_decoder: Some(ImageDecoderConfig {
+                    queries: 9,
+                    width: 384,
+                    layers: 2,
+                    heads: 16,
+                    patch: 16,
+                    future: 3,
+                }),
+                loss: LossConfig::default(),
+            },
             _ => return None,
         };
-        Some(Self {
-            preset: name.into(),
-            backbone: BackboneConfig {
-                hidden,
-                layers,
-                heads,
-                mlp_ratio: 4,
-                dropout: if name == "tiny" { 0.0 } else { 0.1 },
-                history,
-            },
-            cameras: 2,
-            resampler_latents: latents,
-            rtg_query: true,
-            image_queries,
-            scene_token: false,
+        Some(cfg)
+    }
+
+    /// A preset by name, or an error listing the presets.
+    pub fn named(name: &str) -> Result<Self, ModelError> {
+        Self::preset(name).ok_or_else(|| ModelError::Config {
+            field: "preset".into(),
+            message: format!(
+                "unknown preset `{name}`; expected one of {}",
+                Self::PRESETS.join(", ")
+            ),
         })
     }
 
-    pub const PRESETS: [&'static str; 3] = ["tiny", "small", "paper"];
+    /// The GR-1 baseline of this config: no RTG branch.
+    pub fn without_rtg(mut self) -> Self {
+        self.rtg = None;
+        self
+    }
+
+    pub fn image_queries(&self) -> usize {
+        self.image_decoder.as_ref().map_or(0, |d| d.queries)
+    }
 
     /// The per-timestep token layout this config implies.
     pub fn layout(&self) -> crate::layout::TokenLayout {
         crate::layout::TokenLayout::gr1(
-            self.cameras,
-            self.resampler_latents,
-            self.scene_token,
-            self.rtg_query,
-            self.image_queries,
+            self.cameras.len(),
+            self.resampler.latents,
+            self.embodiment.scene_dim.is_some(),
+            self.rtg.is_some(),
+            self.image_queries(),
         )
+    }
+
+    /// Checks what `init` would otherwise panic on, naming the field.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |field: &str, message: String| {
+            Err(ModelError::Config {
+                field: field.into(),
+                message,
+            })
+        };
+        let divides = |field: &str, width: usize, heads: usize| {
+            if heads == 0 || width % heads != 0 {
+                bad(
+                    field,
+                    format!("width {width} must be a positive multiple of heads {heads}"),
+                )
+            } else {
+                Ok(())
+            }
+        };
+        divides("backbone.heads", self.backbone.hidden, self.backbone.heads)?;
+        divides("vision.heads", self.vision.width, self.vision.heads)?;
+        divides("cvae.heads", self.cvae.width, self.cvae.heads)?;
+        if let Some(r) = &self.rtg {
+            divides("rtg.heads", r.width, r.heads)?;
+            if r.dim == 0 {
+                return bad("rtg.dim", "must be at least 1".into());
+            }
+        }
+        if let Some(d) = &self.image_decoder {
+            divides("image_decoder.heads", d.width, d.heads)?;
+        }
+        if self.cameras.len() > 2 {
+            return bad(
+                "cameras",
+                format!("at most 2 cameras, got {}", self.cameras.len()),
+            );
+        }
+        for (i, c) in self.cameras.iter().enumerate() {
+            let mut patches = vec![self.vision.patch];
+            if let Some(d) = &self.image_decoder {
+                patches.push(d.patch);
+            }
+            for p in patches {
+                if p == 0 || c.size[0] % p != 0 || c.size[1] % p != 0 {
+                    return bad(
+                        &format!("cameras[{i}].size"),
+                        format!(
+                            "{:?} must be a multiple of the patch size {p} in both sides",
+                            c.size
+                        ),
+                    );
+                }
+            }
+        }
+        if self.backbone.history == 0 || self.embodiment.chunk == 0 {
+            return bad(
+                "backbone.history / embodiment.chunk",
+                "must be at least 1".into(),
+            );
+        }
+        if !(0.0..1.0).contains(&self.loss.expectile) || self.loss.expectile <= 0.0 {
+            return bad(
+                "loss.expectile",
+                format!("{} must lie in (0, 1)", self.loss.expectile),
+            );
+        }
+        Ok(())
     }
 }

@@ -1,8 +1,11 @@
 //! `reinbot`: the command line over the reinbot crates.
 
+mod bench_cmd;
 mod data_cmd;
+mod model_cmd;
 mod reward_cmd;
 mod sim_cmd;
+mod train_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -32,6 +35,16 @@ enum Command {
     /// Inspect datasets.
     #[command(subcommand)]
     Dataset(data_cmd::DatasetCommand),
+    /// Train a policy (ReinboT, GR-1 or RWR): pre-training, fine-tuning, resume.
+    Train(train_cmd::TrainArgs),
+    /// Redraw a run's loss curves (RUN/loss.png) from its metrics.
+    Plot(train_cmd::PlotArgs),
+    /// The network: parameter summary, pretrained text encoder.
+    #[command(subcommand)]
+    Model(model_cmd::ModelCommand),
+    /// Benchmarks (each reports ratios against a baseline run in the same command).
+    #[command(subcommand)]
+    Bench(bench_cmd::BenchCommand),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -48,5 +61,9 @@ fn main() -> anyhow::Result<()> {
         Command::Dataset(cmd) => data_cmd::run_dataset(cmd),
         Command::Import(cmd) => data_cmd::run_import(cmd),
         Command::Reward(args) => reward_cmd::run(args),
+        Command::Train(args) => train_cmd::run(args),
+        Command::Plot(args) => train_cmd::plot(args),
+        Command::Model(cmd) => model_cmd::run(cmd),
+        Command::Bench(cmd) => bench_cmd::run(cmd),
     }
 }

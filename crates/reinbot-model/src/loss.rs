@@ -1,0 +1,263 @@
+//! ReinboT's training loss (paper Eq. 11, DESIGN.md §3):
+//! L = λ·L_RTG + L_arm + w_g·L_gripper + w_i·L_image + β·KL, each term a mean over the steps
+//! (and chunk entries) that exist.
+
+use burn::prelude::*;
+
+use crate::config::{LossConfig, ModelConfig};
+use crate::model::TrainOutput;
+use crate::vision::patchify;
+
+/// The targets of a batch of windows [b, t, …].
+#[derive(Debug, Clone)]
+pub struct Targets {
+    /// [b, t], 1 for real steps.
+    pub valid: Tensor<2>,
+    /// [b, t, rtg dim], already divided by the dataset's RTG scale.
+    pub rtg: Option<Tensor<3>>,
+    /// [b, t, k, arm] normalised.
+    pub arm: Tensor<4>,
+    /// [b, t, k] in {0, 1}: gripper open.
+    pub gripper_open: Tensor<3>,
+    /// [b, t, k], 1 where the chunk entry lies inside the episode.
+    pub chunk_present: Tensor<3>,
+    /// Per camera, the frame Δ ahead [b, t, 3, h, w].
+    pub future: Vec<Tensor<5>>,
+    /// [b, t], 1 where the frame Δ ahead exists.
+    pub future_present: Tensor<2>,
+    /// [b, t] per-step weight of the action terms (RWR); None = 1.
+    pub action_weight: Option<Tensor<2>>,
+}
+
+/// The total and each term, as scalars [1].
+#[derive(Debug, Clone)]
+pub struct Losses {
+    pub total: Tensor<1>,
+    pub rtg: Option<Tensor<1>>,
+    pub arm: Tensor<1>,
+    pub gripper: Tensor<1>,
+    pub image: Option<Tensor<1>>,
+    pub kl: Tensor<1>,
+}
+
+impl Losses {
+    /// (name, value) of every term, for logging.
+    pub fn values(&self) -> Vec<(&'static str, f32)> {
+        let v = |t: &Tensor<1>| t.clone().into_scalar::<f32>();
+        let mut out = vec![("total", v(&self.total))];
+        if let Some(r) = &self.rtg {
+            out.push(("rtg", v(r)));
+        }
+        out.push(("arm", v(&self.arm)));
+        out.push(("gripper", v(&self.gripper)));
+        if let Some(i) = &self.image {
+            out.push(("image", v(i)));
+        }
+        out.push(("kl", v(&self.kl)));
+        out
+    }
+}
+
+/// Σ x·mask / max(Σ mask, 1): a mean over the entries that exist.
+pub fn masked_mean<const D: usize>(x: Tensor<D>, mask: Tensor<D>) -> Tensor<1> {
+    let n = mask.clone().sum().clamp_min(1.0);
+    (x * mask).sum() / n
+}
+
+/// Expectile regression: |m − 1(Δ<0)|·Δ² with Δ = target − prediction, per entry. m = 0.5 is
+/// half the squared error; m > 0.5 penalises predicting below the target more, which pushes
+/// the prediction towards the upper expectile (the best return the data shows).
+pub fn expectile<const D: usize>(prediction: Tensor<D>, target: Tensor<D>, m: f64) -> Tensor<D> {
+    let diff = target - prediction;
+    let below = diff.clone().lower_elem(0.0).float();
+    let weight = below * (1.0 - 2.0 * m) + m;
+    weight * diff.powi_scalar(2)
+}
+
+/// Smooth L1 (Huber / β), per entry.
+pub fn smooth_l1<const D: usize>(prediction: Tensor<D>, target: Tensor<D>, beta: f64) -> Tensor<D> {
+    let d = (prediction - target).abs();
+    let quad = d.clone().clamp_max(beta);
+    quad.clone().powi_scalar(2) * (0.5 / beta) + (d - quad)
+}
+
+/// Binary cross-entropy on logits, per entry, in the overflow-free form.
+pub fn bce_with_logits<const D: usize>(logits: Tensor<D>, target: Tensor<D>) -> Tensor<D> {
+    logits.clone().clamp_min(0.0) - logits.clone() * target + logits.abs().neg().exp().log1p()
+}
+
+/// KL(N(μ, σ²) ‖ N(0, 1)) summed over the latent: [n, latent] → [n].
+pub fn kl_standard_normal(mu: Tensor<2>, logvar: Tensor<2>) -> Tensor<1> {
+    let n = mu.dims()[0];
+    let per = (logvar.clone() + 1.0 - mu.powi_scalar(2) - logvar.exp()) * -0.5;
+    per.sum_dim(1).reshape([n])
+}
+
+/// MAE's per-patch normalisation of target pixels: [n, patches, pixels].
+pub fn normalise_patches(patches: Tensor<3>) -> Tensor<3> {
+    let mean = patches.clone().mean_dim(2);
+    let var = (patches.clone() - mean.clone()).powi_scalar(2).mean_dim(2);
+    (patches - mean) / (var + 1e-6).sqrt()
+}
+
+/// The total loss and its terms.
+pub fn reinbot_loss(
+    cfg: &ModelConfig,
+    loss: &LossConfig,
+    out: &TrainOutput,
+    y: &Targets,
+) -> Losses {
+    let [b, t, k, arm_dim] = y.arm.dims();
+    let n = b * t;
+    let valid = y.valid.clone();
+    let present = y.chunk_present.clone() * valid.clone().reshape([b, t, 1]);
+    let weight = y
+        .action_weight
+        .clone()
+        .map(|w| w.reshape([b, t, 1]))
+        .unwrap_or_else(|| valid.clone().reshape([b, t, 1]).ones_like());
+    let weighted = present.clone() * weight;
+
+    let arm_pred = out.actions.arm.clone().reshape([b, t, k, arm_dim]);
+    let arm_err = smooth_l1(arm_pred, y.arm.clone(), loss.smooth_l1_beta).mean_dim(3);
+    let arm = (arm_err.reshape([b, t, k]) * weighted.clone()).sum()
+        / present.clone().sum().clamp_min(1.0);
+
+    let grip_logits = out.actions.gripper_logits.clone().reshape([b, t, k]);
+    let gripper = (bce_with_logits(grip_logits, y.gripper_open.clone()) * weighted).sum()
+        / present.sum().clamp_min(1.0);
+
+    let kl = match &out.actions.posterior {
+        Some((mu, logvar)) => masked_mean(
+            kl_standard_normal(mu.clone(), logvar.clone()),
+            valid.clone().reshape([n]),
+        ),
+        None => Tensor::<1>::zeros([1], &valid.device()),
+    };
+
+    let rtg = match (&out.rtg, &y.rtg) {
+        (Some(pred), Some(target)) => {
+            let d = target.dims()[2];
+            let e = expectile(pred.rtg.clone(), target.clone(), loss.expectile);
+            Some(masked_mean(
+                e,
+                valid.clone().reshape([b, t, 1]).expand([b, t, d]),
+            ))
+        }
+        _ => None,
+    };
+
+    let image = cfg.image_decoder.as_ref().and_then(|dec| {
+        if out.images.is_empty() {
+            return None;
+        }
+        let present = y.future_present.clone() * valid.clone();
+        let mut sum = Tensor::<1>::zeros([1], &valid.device());
+        for (pred, future) in out.images.iter().zip(&y.future) {
+            let [_, _, c, hh, ww] = future.dims();
+            let target =
+                normalise_patches(patchify(future.clone().reshape([n, c, hh, ww]), dec.patch));
+            let [_, np, pix] = target.dims();
+            let err = (pred.clone().reshape([n, np, pix]) - target)
+                .powi_scalar(2)
+                .mean_dim(2)
+                .mean_dim(1)
+                .reshape([b, t]);
+            sum = sum + masked_mean(err, present.clone());
+        }
+        Some(sum / out.images.len() as f64)
+    });
+
+    let mut total = arm.clone() + gripper.clone() * loss.gripper + kl.clone() * loss.kl;
+    if let Some(r) = &rtg {
+        total = total + r.clone() * loss.rtg;
+    }
+    if let Some(i) = &image {
+        total = total + i.clone() * loss.image;
+    }
+    Losses {
+        total,
+        rtg,
+        arm,
+        gripper,
+        image,
+        kl,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t1(v: &[f32]) -> Tensor<1> {
+        Tensor::from_floats(v, &Device::flex())
+    }
+    fn vals(t: Tensor<1>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().unwrap()
+    }
+    fn close(a: &[f32], b: &[f32]) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() < 1e-6, "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
+    fn expectile_at_one_half_is_half_the_squared_error() {
+        let pred = t1(&[0.0, 1.0, -2.0, 3.0]);
+        let target = t1(&[1.0, -1.0, 0.5, 3.0]);
+        close(&vals(expectile(pred, target, 0.5)), &[0.5, 2.0, 3.125, 0.0]);
+    }
+
+    #[test]
+    fn expectile_above_one_half_punishes_underestimates_more() {
+        // Δ = target − prediction: +1 (prediction too low) weighs m, −1 weighs 1 − m.
+        let e = vals(expectile(t1(&[0.0, 2.0]), t1(&[1.0, 1.0]), 0.9));
+        close(&e, &[0.9, 0.1]);
+        // Δ = ±2: 0.9·4 and 0.1·4.
+        close(
+            &vals(expectile(t1(&[-1.0, 3.0]), t1(&[1.0, 1.0]), 0.9)),
+            &[3.6, 0.4],
+        );
+    }
+
+    #[test]
+    fn smooth_l1_bce_and_kl_match_their_formulas() {
+        close(
+            &vals(smooth_l1(t1(&[0.0, 0.0, 0.0]), t1(&[0.5, -2.0, 1.0]), 1.0)),
+            &[0.125, 1.5, 0.5],
+        );
+        let bce = vals(bce_with_logits(t1(&[0.0, 2.0, -3.0]), t1(&[1.0, 0.0, 0.0])));
+        let want: Vec<f32> = [(0.0f64, 1.0f64), (2.0, 0.0), (-3.0, 0.0)]
+            .iter()
+            .map(|&(x, y)| {
+                let p = 1.0 / (1.0 + (-x).exp());
+                (-(y * p.ln() + (1.0 - y) * (1.0 - p).ln())) as f32
+            })
+            .collect();
+        close(&bce, &want);
+        // Large logits do not overflow.
+        assert!(vals(bce_with_logits(t1(&[200.0]), t1(&[0.0])))[0].is_finite());
+        let device = Device::flex();
+        let mu = Tensor::<2>::from_floats([[0.0, 1.0], [0.0, 0.0]], &device);
+        let logvar = Tensor::<2>::from_floats([[0.0, 0.0], [2f32.ln(), 0.0]], &device);
+        // KL = ½ Σ (σ² + μ² − 1 − ln σ²).
+        close(
+            &vals(kl_standard_normal(mu, logvar)),
+            &[0.5, 0.5 * (2.0 - 1.0 - 2f32.ln())],
+        );
+    }
+
+    #[test]
+    fn masked_mean_ignores_masked_entries_and_patches_are_normalised() {
+        let m = masked_mean(t1(&[1.0, 100.0, 3.0]), t1(&[1.0, 0.0, 1.0]));
+        close(&vals(m), &[2.0]);
+        let device = Device::flex();
+        let p = Tensor::<3>::from_floats([[[1.0, 2.0, 3.0, 4.0]]], &device);
+        let n = normalise_patches(p).reshape([4]);
+        let v = vals(n);
+        let mean: f32 = v.iter().sum::<f32>() / 4.0;
+        let var: f32 = v.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / 4.0;
+        assert!(mean.abs() < 1e-6 && (var - 1.0).abs() < 1e-4, "{v:?}");
+    }
+}

@@ -1,0 +1,203 @@
+//! A BERT encoder (post-norm, exact-erf GELU) as Hugging Face's `BertModel` computes it, with
+//! weights read from its safetensors names.
+
+use burn::module::Param;
+use burn::nn::{Embedding, EmbeddingConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::activation::gelu;
+use safetensors::SafeTensors;
+
+use crate::ModelError;
+use crate::attention::{Attention, AttentionConfig};
+
+/// The fields of HF `config.json` that matter here.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct BertConfig {
+    pub vocab_size: usize,
+    pub hidden_size: usize,
+    pub num_hidden_layers: usize,
+    pub num_attention_heads: usize,
+    pub intermediate_size: usize,
+    pub max_position_embeddings: usize,
+    pub type_vocab_size: usize,
+    pub layer_norm_eps: f64,
+    pub hidden_act: String,
+}
+
+#[derive(Module, Debug)]
+struct BertLayer {
+    attention: Attention,
+    ln_attention: LayerNorm,
+    intermediate: Linear,
+    output: Linear,
+    ln_output: LayerNorm,
+}
+
+#[derive(Module, Debug)]
+pub struct Bert {
+    words: Embedding,
+    positions: Embedding,
+    token_types: Embedding,
+    ln_embeddings: LayerNorm,
+    layers: Vec<BertLayer>,
+}
+
+/// Reads named f32 tensors from a safetensors file, checking shapes.
+struct Weights<'a> {
+    file: &'a SafeTensors<'a>,
+    path: &'a str,
+    device: &'a Device,
+}
+
+impl Weights<'_> {
+    fn get<const D: usize>(&self, name: &str, shape: [usize; D]) -> Result<Tensor<D>, ModelError> {
+        let err = |message: String| ModelError::File {
+            path: self.path.into(),
+            message,
+        };
+        let view = self
+            .file
+            .tensor(name)
+            .map_err(|_| err(format!("tensor `{name}` is missing")))?;
+        if view.dtype() != safetensors::Dtype::F32 {
+            return Err(err(format!(
+                "tensor `{name}` is {:?}, expected F32",
+                view.dtype()
+            )));
+        }
+        if view.shape() != shape {
+            return Err(err(format!(
+                "tensor `{name}` has shape {:?}, expected {shape:?}",
+                view.shape()
+            )));
+        }
+        let values: Vec<f32> = view
+            .data()
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        Ok(Tensor::from_data(
+            TensorData::new(values, shape),
+            self.device,
+        ))
+    }
+
+    /// A PyTorch Linear ([out, in] weight) as Burn's ([in, out]).
+    fn linear(&self, prefix: &str, d_in: usize, d_out: usize) -> Result<Linear, ModelError> {
+        let mut lin = LinearConfig::new(d_in, d_out).init(self.device);
+        lin.weight = Param::from_tensor(
+            self.get(&format!("{prefix}.weight"), [d_out, d_in])?
+                .transpose(),
+        );
+        lin.bias = Some(Param::from_tensor(
+            self.get(&format!("{prefix}.bias"), [d_out])?,
+        ));
+        Ok(lin)
+    }
+
+    fn layer_norm(&self, prefix: &str, d: usize, eps: f64) -> Result<LayerNorm, ModelError> {
+        let mut ln = LayerNormConfig::new(d).with_epsilon(eps).init(self.device);
+        ln.gamma = Param::from_tensor(self.get(&format!("{prefix}.weight"), [d])?);
+        ln.beta = Some(Param::from_tensor(
+            self.get(&format!("{prefix}.bias"), [d])?,
+        ));
+        Ok(ln)
+    }
+
+    fn embedding(&self, name: &str, n: usize, d: usize) -> Result<Embedding, ModelError> {
+        let mut e = EmbeddingConfig::new(n, d).init(self.device);
+        e.weight = Param::from_tensor(self.get(name, [n, d])?);
+        Ok(e)
+    }
+}
+
+impl Bert {
+    /// Loads `model.safetensors` laid out as HF `BertModel` (names without a `bert.` prefix).
+    pub fn load(
+        cfg: &BertConfig,
+        bytes: &[u8],
+        path: &str,
+        device: &Device,
+    ) -> Result<Self, ModelError> {
+        if cfg.hidden_act != "gelu" {
+            return Err(ModelError::File {
+                path: path.into(),
+                message: format!(
+                    "hidden_act `{}` is not supported (expected gelu)",
+                    cfg.hidden_act
+                ),
+            });
+        }
+        let file = SafeTensors::deserialize(bytes).map_err(|e| ModelError::File {
+            path: path.into(),
+            message: format!("not a safetensors file: {e}"),
+        })?;
+        let w = Weights {
+            file: &file,
+            path,
+            device,
+        };
+        let (h, eps) = (cfg.hidden_size, cfg.layer_norm_eps);
+        let mut layers = Vec::new();
+        for i in 0..cfg.num_hidden_layers {
+            let p = format!("encoder.layer.{i}");
+            let mut attention = AttentionConfig::new(h, cfg.num_attention_heads).init(device);
+            attention.query = w.linear(&format!("{p}.attention.self.query"), h, h)?;
+            attention.key = w.linear(&format!("{p}.attention.self.key"), h, h)?;
+            attention.value = w.linear(&format!("{p}.attention.self.value"), h, h)?;
+            attention.out = w.linear(&format!("{p}.attention.output.dense"), h, h)?;
+            layers.push(BertLayer {
+                attention,
+                ln_attention: w.layer_norm(&format!("{p}.attention.output.LayerNorm"), h, eps)?,
+                intermediate: w.linear(
+                    &format!("{p}.intermediate.dense"),
+                    h,
+                    cfg.intermediate_size,
+                )?,
+                output: w.linear(&format!("{p}.output.dense"), cfg.intermediate_size, h)?,
+                ln_output: w.layer_norm(&format!("{p}.output.LayerNorm"), h, eps)?,
+            });
+        }
+        Ok(Self {
+            words: w.embedding("embeddings.word_embeddings.weight", cfg.vocab_size, h)?,
+            positions: w.embedding(
+                "embeddings.position_embeddings.weight",
+                cfg.max_position_embeddings,
+                h,
+            )?,
+            token_types: w.embedding(
+                "embeddings.token_type_embeddings.weight",
+                cfg.type_vocab_size,
+                h,
+            )?,
+            ln_embeddings: w.layer_norm("embeddings.LayerNorm", h, eps)?,
+            layers,
+        }
+        .no_grad())
+    }
+
+    /// `ids` [b, n] with `mask` [b, n] (1 real, 0 padding) → last hidden state [b, n, hidden].
+    pub fn forward(&self, ids: Tensor<2, Int>, mask: Tensor<2>) -> Tensor<3> {
+        let [b, n] = ids.dims();
+        let device = ids.device();
+        let positions = Tensor::<1, Int>::arange(0..n as i64, &device)
+            .reshape([1, n])
+            .expand([b, n]);
+        let x = self.words.forward(ids.clone())
+            + self.positions.forward(positions)
+            + self.token_types.forward(ids.zeros_like());
+        let mut x = self.ln_embeddings.forward(x);
+        let blocked = mask.lower_elem(0.5).reshape([b, 1, n]).expand([b, n, n]);
+        for layer in &self.layers {
+            let a = layer
+                .attention
+                .forward(x.clone(), x.clone(), Some(blocked.clone()));
+            x = layer.ln_attention.forward(x + a);
+            let h = layer
+                .output
+                .forward(gelu(layer.intermediate.forward(x.clone())));
+            x = layer.ln_output.forward(x + h);
+        }
+        x
+    }
+}

@@ -1,0 +1,286 @@
+//! The ReinboT network (paper Fig. 2, DESIGN.md §3), top to bottom:
+//!
+//! 1. language, state, scene and per-camera image tokens for each of the last `history` steps;
+//! 2. query tokens [RTG], [ACTION], [IMAGE]×n appended to every step;
+//! 3. the GPT backbone (causal; nothing reads a query);
+//! 4. heads: the RTG decoder on [RTG], the CVAE action decoder on [ACTION] ⊕ ĝ_hidden, the
+//!    future-image decoder on [IMAGE].
+//!
+//! Training runs every head at every step; [`ReinboT::act`] (Alg. 1) runs the backbone without
+//! [IMAGE] queries and the heads at the newest step only, with z = 0 and no RTG input.
+
+use burn::module::Param;
+use burn::nn::{Linear, LinearConfig};
+use burn::prelude::*;
+
+use crate::ModelError;
+use crate::backbone::Backbone;
+use crate::config::ModelConfig;
+use crate::cvae::{ActionChunk, ActionDecoder, ActionPrediction};
+use crate::image_decoder::ImageDecoder;
+use crate::layout::{Slot, TokenLayout};
+use crate::proprio::StateEncoder;
+use crate::rtg_decoder::{RtgDecoder, RtgPrediction};
+use crate::text::{LanguageInput, TextEncoder};
+use crate::vision::{VisionEncoder, normal_param};
+
+/// One batch of observation windows. The newest step is the last; steps before an episode's
+/// start are padding (`valid` false).
+#[derive(Debug, Clone)]
+pub struct Observations {
+    pub language: LanguageInput,
+    /// [b, t, state_arm_dim], normalised.
+    pub state_arm: Tensor<3>,
+    /// [b, t], 1 open / 0 closed.
+    pub gripper_open: Tensor<2, Int>,
+    /// [b, t, scene_dim] when the config has a scene token.
+    pub scene: Option<Tensor<3>>,
+    /// Per camera, the frames' tokens [b, t, latents + 1, hidden] from
+    /// [`ReinboT::encode_frames`] (or a cache of them).
+    pub frames: Vec<Tensor<4>>,
+    /// [b, t]
+    pub valid: Tensor<2, Bool>,
+}
+
+/// Everything the training loss reads.
+#[derive(Debug, Clone)]
+pub struct TrainOutput {
+    /// ĝ and ĝ_hidden at every step (None for GR-1).
+    pub rtg: Option<RtgPrediction>,
+    /// Chunks for all b·t steps, flattened as `[b·t, k, …]`.
+    pub actions: ActionPrediction,
+    /// Per camera, predicted future patches [b, t, patches, patch·patch·3].
+    pub images: Vec<Tensor<4>>,
+}
+
+/// What one control step needs.
+#[derive(Debug, Clone)]
+pub struct Act {
+    /// [b, k, arm] (normalised units).
+    pub arm: Tensor<3>,
+    /// [b, k] probability that the gripper should be open.
+    pub gripper_open: Tensor<2>,
+    /// [b, rtg dim]: the predicted return-to-go (for analysis; nothing feeds it back).
+    pub rtg: Option<Tensor<2>>,
+}
+
+#[derive(Module, Debug)]
+pub struct ReinboT {
+    pub text: TextEncoder,
+    pub state: StateEncoder,
+    pub scene: Option<Linear>,
+    pub vision: VisionEncoder,
+    /// The learned query tokens, each [1, 1, n, hidden]: [RTG], [ACTION], [IMAGE]×n per camera.
+    rtg_query: Option<Param<Tensor<4>>>,
+    action_query: Param<Tensor<4>>,
+    image_queries: Option<Param<Tensor<4>>>,
+    pub backbone: Backbone,
+    pub rtg_decoder: Option<RtgDecoder>,
+    pub action_decoder: ActionDecoder,
+    pub image_decoder: Option<ImageDecoder>,
+    #[module(skip)]
+    config: ModelConfig,
+}
+
+impl ModelConfig {
+    /// Builds the network with fresh weights. The config is validated first.
+    pub fn init(&self, device: &Device) -> Result<ReinboT, ModelError> {
+        self.validate()?;
+        let h = self.backbone.hidden;
+        let rtg_width = self.rtg.as_ref().map_or(0, |r| r.width);
+        Ok(ReinboT {
+            text: TextEncoder::new(&self.text, h, device),
+            state: StateEncoder::new(self.embodiment.state_arm_dim, h, device),
+            scene: self
+                .embodiment
+                .scene_dim
+                .map(|d| LinearConfig::new(d, h).init(device)),
+            vision: VisionEncoder::new(&self.vision, &self.resampler, &self.cameras, h, device),
+            rtg_query: self
+                .rtg
+                .as_ref()
+                .map(|_| normal_param([1, 1, 1, h], 0.02, device)),
+            action_query: normal_param([1, 1, 1, h], 0.02, device),
+            image_queries: self
+                .image_decoder
+                .as_ref()
+                .map(|d| normal_param([1, 1, d.queries * self.cameras.len(), h], 0.02, device)),
+            backbone: self.backbone.init(device),
+            rtg_decoder: self.rtg.as_ref().map(|r| RtgDecoder::new(r, h, device)),
+            action_decoder: ActionDecoder::new(
+                &self.cvae,
+                h + rtg_width,
+                self.embodiment.action_arm_dim,
+                self.embodiment.chunk,
+                device,
+            ),
+            image_decoder: self
+                .image_decoder
+                .as_ref()
+                .map(|d| ImageDecoder::new(d, &self.cameras, h, device)),
+            config: self.clone(),
+        })
+    }
+}
+
+impl ReinboT {
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// Frames of `camera` [b, t, 3, h, w] → their tokens [b, t, latents + 1, hidden].
+    pub fn encode_frames(&self, images: Tensor<5>, camera: usize) -> Tensor<4> {
+        let [b, t, c, hh, ww] = images.dims();
+        let tokens = self
+            .vision
+            .encode(images.reshape([b * t, c, hh, ww]), camera);
+        let [_, n, h] = tokens.dims();
+        tokens.reshape([b, t, n, h])
+    }
+
+    /// Input tokens then query tokens for every step: [b, t, tokens per step, hidden] laid out
+    /// as `layout` (which may omit [IMAGE] queries).
+    fn tokens(&self, obs: &Observations, layout: &TokenLayout) -> Result<Tensor<4>, ModelError> {
+        let [b, t, _] = obs.state_arm.dims();
+        let h = self.config.backbone.hidden;
+        if obs.frames.len() != self.config.cameras.len() {
+            return Err(ModelError::Input(format!(
+                "{} camera streams given, the model has {}",
+                obs.frames.len(),
+                self.config.cameras.len()
+            )));
+        }
+        let language = self.text.forward(&obs.language)?;
+        if language.dims()[0] != b {
+            return Err(ModelError::Input(format!(
+                "language batch {} ≠ state batch {b}",
+                language.dims()[0]
+            )));
+        }
+        let mut parts = vec![
+            language.reshape([b, 1, 1, h]).expand([b, t, 1, h]),
+            self.state
+                .forward(obs.state_arm.clone(), obs.gripper_open.clone())
+                .reshape([b, t, 1, h]),
+        ];
+        match (&self.scene, &obs.scene) {
+            (Some(embed), Some(s)) => parts.push(embed.forward(s.clone()).reshape([b, t, 1, h])),
+            (None, None) => {}
+            _ => {
+                return Err(ModelError::Input(
+                    "scene state given to a model without a scene token, or missing".into(),
+                ));
+            }
+        }
+        parts.extend(obs.frames.iter().cloned());
+        let with_images = layout
+            .slots
+            .iter()
+            .any(|s| matches!(s, Slot::ImageQuery { .. }));
+        let queries = self
+            .rtg_query
+            .iter()
+            .chain([&self.action_query])
+            .chain(self.image_queries.iter().filter(|_| with_images));
+        for q in queries {
+            let n = q.dims()[2];
+            parts.push(q.val().expand([b, t, n, h]));
+        }
+        let x = Tensor::cat(parts, 2);
+        if x.dims()[2] != layout.tokens_per_step() {
+            return Err(ModelError::Input(format!(
+                "{} tokens per step, the layout has {} (frame tokens must be [b, t, {} , {h}])",
+                x.dims()[2],
+                layout.tokens_per_step(),
+                self.config.resampler.latents + 1
+            )));
+        }
+        Ok(x)
+    }
+
+    fn slot(out: &Tensor<4>, layout: &TokenLayout, slot: Slot) -> Tensor<3> {
+        let [b, t, _, h] = out.dims();
+        let i = layout.position(slot).expect("slot in layout");
+        out.clone()
+            .slice([0..b, 0..t, i..i + 1, 0..h])
+            .reshape([b, t, h])
+    }
+
+    /// The [ACTION] outputs joined with ĝ_hidden: the action decoder's condition.
+    fn condition(action: Tensor<3>, rtg: Option<&RtgPrediction>) -> Tensor<3> {
+        match rtg {
+            Some(r) => Tensor::cat(vec![action, r.hidden.clone()], 2),
+            None => action,
+        }
+    }
+
+    /// The training forward pass: every head at every step. `chunks` are the true action chunks
+    /// for all steps, flattened `[b·t, k, …]`, read by the CVAE encoder.
+    pub fn forward(
+        &self,
+        obs: &Observations,
+        chunks: &ActionChunk,
+    ) -> Result<TrainOutput, ModelError> {
+        let layout = self.config.layout();
+        let x = self.tokens(obs, &layout)?;
+        let out = self.backbone.forward(x, &layout, Some(obs.valid.clone()));
+        let [b, t, _, h] = out.dims();
+        let rtg = self
+            .rtg_decoder
+            .as_ref()
+            .map(|d| d.forward(Self::slot(&out, &layout, Slot::RtgQuery), obs.valid.clone()));
+        let condition = Self::condition(Self::slot(&out, &layout, Slot::ActionQuery), rtg.as_ref());
+        let width = condition.dims()[2];
+        let actions = self
+            .action_decoder
+            .forward(condition.reshape([b * t, width]), Some(chunks));
+        let mut images = Vec::new();
+        if let (Some(decoder), Some(cfg)) = (&self.image_decoder, &self.config.image_decoder) {
+            for camera in 0..self.config.cameras.len() {
+                let first = layout
+                    .position(Slot::ImageQuery { camera, index: 0 })
+                    .expect("image query in layout");
+                let tokens = out
+                    .clone()
+                    .slice([0..b, 0..t, first..first + cfg.queries, 0..h])
+                    .reshape([b * t, cfg.queries, h]);
+                let patches = decoder.forward(tokens, camera);
+                let [_, np, pix] = patches.dims();
+                images.push(patches.reshape([b, t, np, pix]));
+            }
+        }
+        Ok(TrainOutput {
+            rtg,
+            actions,
+            images,
+        })
+    }
+
+    /// Alg. 1: one forward pass for the newest step of each window, without [IMAGE] queries,
+    /// without the CVAE encoder (z = 0) and without any return as input.
+    pub fn act(&self, obs: &Observations) -> Result<Act, ModelError> {
+        let layout = self.config.layout().without_image_queries();
+        let x = self.tokens(obs, &layout)?;
+        let out = self.backbone.forward(x, &layout, Some(obs.valid.clone()));
+        let [b, t, _, _] = out.dims();
+        let rtg = self
+            .rtg_decoder
+            .as_ref()
+            .map(|d| d.forward(Self::slot(&out, &layout, Slot::RtgQuery), obs.valid.clone()));
+        let condition = Self::condition(Self::slot(&out, &layout, Slot::ActionQuery), rtg.as_ref());
+        let width = condition.dims()[2];
+        let newest = condition
+            .slice([0..b, t - 1..t, 0..width])
+            .reshape([b, width]);
+        let actions = self.action_decoder.forward(newest, None);
+        let rtg = rtg.map(|r| {
+            let d = r.rtg.dims()[2];
+            r.rtg.slice([0..b, t - 1..t, 0..d]).reshape([b, d])
+        });
+        Ok(Act {
+            arm: actions.arm,
+            gripper_open: burn::tensor::activation::sigmoid(actions.gripper_logits),
+            rtg,
+        })
+    }
+}

@@ -1,0 +1,199 @@
+//! The run configuration (a TOML file; CLI flags override it). Every default is the paper's
+//! (Table 4) scaled for the model preset: `TrainConfig::for_preset`.
+
+use std::path::{Path, PathBuf};
+
+use reinbot_model::ModelConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::TrainError;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// All data; instructions left empty where there are none.
+    Pretrain,
+    /// Language-annotated episodes only, starting from `init_from`.
+    Finetune,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// RTG branch, expectile regression, ĝ_hidden conditioning the actions.
+    Reinbot,
+    /// The same network without the RTG branch.
+    Gr1,
+    /// GR-1 with the action loss weighted by the discounted return (batch-normalised).
+    Rwr,
+}
+
+impl Variant {
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Reinbot => "reinbot",
+            Variant::Gr1 => "gr1",
+            Variant::Rwr => "rwr",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    pub lr: f64,
+    pub weight_decay: f64,
+    pub betas: [f64; 2],
+    pub eps: f64,
+    pub batch: usize,
+    /// Passes over the training windows; `max_steps` caps the run when set.
+    pub epochs: f64,
+    pub max_steps: Option<usize>,
+    /// Linear warm-up, in epochs, then cosine to zero.
+    pub warmup_epochs: f64,
+    /// Global gradient-norm clip (over all parameters together).
+    pub clip_norm: f64,
+}
+
+/// Which episodes go in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    pub dataset: PathBuf,
+    /// Fraction of episodes held out for the validation loss (chosen by the seed).
+    pub val_fraction: f64,
+    /// Random-shift augmentation (GR-1: pad 10 static / 4 gripper, then crop back).
+    pub augment: bool,
+    /// Padding per camera, in camera order.
+    pub shift_pad: Vec<usize>,
+    /// Cache a frozen ViT's features per frame (augmentation is then off for those frames).
+    pub feature_cache: bool,
+    /// Decoded-episode cache (MB).
+    pub cache_mb: usize,
+    /// Indices of `observation.state` that form the arm state (GR-1: tcp xyz + euler).
+    pub state_arm: Vec<usize>,
+    /// Index of `observation.state` whose sign is the gripper state (> 0 open).
+    pub state_gripper: usize,
+    /// Index of `action` that is the gripper command (> 0 open); the others are the arm.
+    pub action_gripper: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Run directory (checkpoints, metrics, plots).
+    pub out: PathBuf,
+    pub seed: u64,
+    pub stage: Stage,
+    /// Checkpoint (a run directory or a model directory) to start from.
+    pub init_from: Option<PathBuf>,
+    pub variant: Variant,
+    /// `sparse`, `subgoal_sparse`, `dense_single` or `dense_full`.
+    pub reward_mode: String,
+    /// Reward components r1..r4 kept in the RTG (the "w/o r_i" ablations set one false).
+    pub components: [bool; 4],
+    /// RWR's discount γ.
+    pub rwr_gamma: f64,
+    pub model: ModelConfig,
+    pub data: DataConfig,
+    pub optim: OptimConfig,
+    pub checkpoint_every: usize,
+    pub keep_last: usize,
+    pub log_every: usize,
+    /// Validation loss every this many steps (and at the end).
+    pub val_every: usize,
+    /// Windows used per validation pass.
+    pub val_windows: usize,
+}
+
+impl TrainConfig {
+    /// Defaults for a model preset: Table 4 for `paper`, shorter and smaller for the others.
+    pub fn for_preset(preset: &str, dataset: &Path, out: &Path) -> Result<Self, TrainError> {
+        let model = ModelConfig::named(preset)?;
+        let (batch, epochs, max_steps, lr) = match preset {
+            "tiny" => (8, 1.0, Some(40), 1e-3),
+            "small" => (16, 3.0, None, 5e-4),
+            _ => (32, 50.0, None, 1e-3),
+        };
+        let pads = model
+            .cameras
+            .iter()
+            .map(|c| if c.key.contains("gripper") { 4 } else { 10 })
+            .collect();
+        Ok(Self {
+            out: out.to_path_buf(),
+            seed: 0,
+            stage: Stage::Pretrain,
+            init_from: None,
+            variant: Variant::Reinbot,
+            reward_mode: "dense_full".into(),
+            components: [true; 4],
+            rwr_gamma: 0.9,
+            data: DataConfig {
+                dataset: dataset.to_path_buf(),
+                val_fraction: 0.05,
+                augment: true,
+                shift_pad: pads,
+                feature_cache: model.vision.frozen,
+                cache_mb: 2048,
+                state_arm: (0..6).collect(),
+                state_gripper: 11,
+                action_gripper: 4,
+            },
+            model,
+            optim: OptimConfig {
+                lr,
+                weight_decay: 0.01,
+                betas: [0.9, 0.999],
+                eps: 1e-8,
+                batch,
+                epochs,
+                max_steps,
+                warmup_epochs: if preset == "tiny" { 0.1 } else { 1.0 },
+                clip_norm: 1.0,
+            },
+            checkpoint_every: 500,
+            keep_last: 3,
+            log_every: 10,
+            val_every: 200,
+            val_windows: 256,
+        })
+    }
+
+    pub fn from_toml(path: &Path) -> Result<Self, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        let de = toml::Deserializer::parse(&text).map_err(|e| TrainError::Config {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        serde_path_to_error::deserialize(de).map_err(|e| TrainError::Config {
+            path: path.display().to_string(),
+            message: format!("field `{}`: {}", e.path(), e.inner()),
+        })
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("config serialises")
+    }
+
+    /// The model as this variant and reward mode need it (RTG width, branch on or off).
+    pub fn resolved_model(&self) -> Result<ModelConfig, TrainError> {
+        let mut m = self.model.clone();
+        match self.variant {
+            Variant::Reinbot => {
+                let dim = crate::targets::rtg_dim(&self.reward_mode)?;
+                if let Some(r) = m.rtg.as_mut() {
+                    r.dim = dim;
+                } else {
+                    return Err(TrainError::Config {
+                        path: "model.rtg".into(),
+                        message: "the reinbot variant needs an RTG branch".into(),
+                    });
+                }
+            }
+            Variant::Gr1 | Variant::Rwr => m.rtg = None,
+        }
+        m.validate()?;
+        Ok(m)
+    }
+}

@@ -1,0 +1,147 @@
+//! What the RTG head and RWR learn from: the return-to-go of the chosen reward mode (with the
+//! ablated components removed), and RWR's discounted returns and batch-normalised weights.
+
+use reinbot_data::episode::{Episode, REWARD};
+use reinbot_reward::dataset::{RTG, RTG_SPARSE, RTG_SUBGOAL_SPARSE, SPARSE, SUBGOAL_SPARSE};
+
+use crate::TrainError;
+
+pub const MODES: [&str; 4] = ["sparse", "subgoal_sparse", "dense_single", "dense_full"];
+
+pub fn rtg_dim(mode: &str) -> Result<usize, TrainError> {
+    match mode {
+        "dense_full" => Ok(5),
+        "sparse" | "subgoal_sparse" | "dense_single" => Ok(1),
+        other => Err(TrainError::Config {
+            path: "reward_mode".into(),
+            message: format!("`{other}` is not one of {}", MODES.join(", ")),
+        }),
+    }
+}
+
+fn column<'a>(ep: &'a Episode, key: &str) -> Result<(usize, &'a [f32]), TrainError> {
+    ep.f32(key).ok_or_else(|| {
+        TrainError::Data(format!(
+            "the episode has no `{key}` column; run `reinbot reward DATASET` first"
+        ))
+    })
+}
+
+/// RTG per step for `mode`, `[len × rtg_dim]`, with dropped components taken out of the total
+/// (dense modes only; sparse modes have no components).
+pub fn episode_rtg(ep: &Episode, mode: &str, keep: [bool; 4]) -> Result<Vec<f32>, TrainError> {
+    match mode {
+        "sparse" => Ok(column(ep, RTG_SPARSE)?.1.to_vec()),
+        "subgoal_sparse" => Ok(column(ep, RTG_SUBGOAL_SPARSE)?.1.to_vec()),
+        "dense_single" | "dense_full" => {
+            let (dim, v) = column(ep, RTG)?;
+            if dim != 5 {
+                return Err(TrainError::Data(format!(
+                    "`{RTG}` has {dim} values per step, expected 5"
+                )));
+            }
+            let mut out = Vec::with_capacity(v.len());
+            for row in v.chunks_exact(5) {
+                let mut total = row[0];
+                let mut parts = [row[1], row[2], row[3], row[4]];
+                for i in 0..4 {
+                    if !keep[i] {
+                        total -= parts[i];
+                        parts[i] = 0.0;
+                    }
+                }
+                out.push(total);
+                if mode == "dense_full" {
+                    out.extend(parts);
+                }
+            }
+            Ok(out)
+        }
+        other => Err(TrainError::Config {
+            path: "reward_mode".into(),
+            message: format!("`{other}` is not one of {}", MODES.join(", ")),
+        }),
+    }
+}
+
+/// Per-step reward of `mode` (RWR's r_i).
+pub fn episode_rewards(ep: &Episode, mode: &str) -> Result<Vec<f32>, TrainError> {
+    let key = match mode {
+        "sparse" => SPARSE,
+        "subgoal_sparse" => SUBGOAL_SPARSE,
+        _ => REWARD,
+    };
+    Ok(column(ep, key)?.1.to_vec())
+}
+
+/// G_t = Σ_{i ≥ t} γ^{i−t} r_i.
+pub fn discounted_returns(rewards: &[f32], gamma: f64) -> Vec<f32> {
+    let mut out = vec![0.0f32; rewards.len()];
+    let mut acc = 0.0f64;
+    for t in (0..rewards.len()).rev() {
+        acc = rewards[t] as f64 + gamma * acc;
+        out[t] = acc as f32;
+    }
+    out
+}
+
+/// RWR weights over the batch: exp of the standardised return, normalised to mean 1 over the
+/// valid entries (0 elsewhere). Higher return, larger weight; the scale does not depend on the
+/// reward's units.
+pub fn rwr_weights(returns: &[f32], valid: &[f32]) -> Vec<f32> {
+    let idx: Vec<usize> = (0..returns.len()).filter(|&i| valid[i] > 0.5).collect();
+    if idx.is_empty() {
+        return vec![0.0; returns.len()];
+    }
+    let n = idx.len() as f64;
+    let mean = idx.iter().map(|&i| returns[i] as f64).sum::<f64>() / n;
+    let var = idx
+        .iter()
+        .map(|&i| (returns[i] as f64 - mean).powi(2))
+        .sum::<f64>()
+        / n;
+    let std = var.sqrt().max(1e-6);
+    let z: Vec<f64> = idx
+        .iter()
+        .map(|&i| (returns[i] as f64 - mean) / std)
+        .collect();
+    let zmax = z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let e: Vec<f64> = z.iter().map(|v| (v - zmax).exp()).collect();
+    let sum: f64 = e.iter().sum();
+    let mut out = vec![0.0f32; returns.len()];
+    for (k, &i) in idx.iter().enumerate() {
+        out[i] = (e[k] / sum * n) as f32;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn discounted_returns_follow_the_definition() {
+        let g = discounted_returns(&[1.0, 0.0, 2.0], 0.9);
+        let want = [1.0 + 0.81 * 2.0, 0.9 * 2.0, 2.0];
+        for (a, b) in g.iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{g:?}");
+        }
+    }
+
+    #[test]
+    fn rwr_weights_follow_the_returns_and_average_one() {
+        let returns = [3.0, 1.0, 2.0, 100.0];
+        let valid = [1.0, 1.0, 1.0, 0.0];
+        let w = rwr_weights(&returns, &valid);
+        assert!(w[0] > w[2] && w[2] > w[1], "{w:?}");
+        assert_eq!(w[3], 0.0);
+        let mean = (w[0] + w[1] + w[2]) / 3.0;
+        assert!((mean - 1.0).abs() < 1e-5);
+        // The weight of G_t is exp(z_t) up to normalisation: check the ratio.
+        let std = (2.0f64 / 3.0).sqrt();
+        let ratio = (w[0] / w[1]) as f64;
+        assert!((ratio - (2.0 / std).exp()).abs() < 1e-3, "{ratio}");
+        // Equal returns give equal weights.
+        assert_eq!(rwr_weights(&[5.0, 5.0], &[1.0, 1.0]), vec![1.0, 1.0]);
+    }
+}

@@ -1,0 +1,176 @@
+//! Training on a generated mixed dataset with the tiny preset: exact resumption, losses that
+//! fall for every variant, fine-tuning that starts from the pre-trained weights.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
+
+use burn::prelude::*;
+use reinbot_data::collect::{Recipe, collect};
+use reinbot_model::synthetic_batch;
+use reinbot_reward::reward::RewardConfig;
+use reinbot_train::run::{initial_network, model_dir};
+use reinbot_train::{Stage, TrainConfig, TrainOptions, Variant, train};
+
+/// Burn's RNG is global to the process: runs in this binary take turns.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = Recipe::builtin("tiny").unwrap();
+        r.sim.static_camera = [48, 48];
+        r.sim.gripper_camera = [32, 32];
+        collect(&r, &dir.path().join("data"), 2, false, &|_, _| {}).unwrap();
+        reinbot_reward::dataset::reward_dataset(
+            &dir.path().join("data"),
+            &RewardConfig::default(),
+            false,
+            2,
+            &|_, _| {},
+        )
+        .unwrap();
+        dir
+    })
+    .path()
+}
+
+fn config(out: &Path, steps: usize) -> TrainConfig {
+    let data = dataset().join("data");
+    let mut cfg = TrainConfig::for_preset("tiny", &data, out).unwrap();
+    cfg.model.cameras[0].size = [48, 48];
+    cfg.model.cameras[1].size = [32, 32];
+    cfg.optim.max_steps = Some(steps);
+    cfg.optim.batch = 4;
+    cfg.val_every = steps;
+    cfg.val_windows = 16;
+    cfg.checkpoint_every = 10;
+    cfg.log_every = 1;
+    cfg
+}
+
+#[test]
+fn resuming_gives_exactly_the_losses_of_an_uninterrupted_run() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = train(&config(&tmp.path().join("a"), 20), &TrainOptions::default()).unwrap();
+    assert_eq!(whole.losses.len(), 20);
+    let cfg = config(&tmp.path().join("b"), 20);
+    let first = train(
+        &cfg,
+        &TrainOptions {
+            stop_after: Some(10),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(first.steps, 10);
+    let rest = train(
+        &cfg,
+        &TrainOptions {
+            resume: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut joined = first.losses.clone();
+    joined.extend(rest.losses);
+    assert_eq!(joined, whole.losses, "resumed losses differ");
+    // The run kept its checkpoints, metrics and final model.
+    let run: PathBuf = tmp.path().join("b");
+    assert!(run.join("model/model.safetensors").exists());
+    assert!(run.join("loss.png").exists());
+    let lines = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let train_lines = lines
+        .lines()
+        .filter(|l| l.contains("\"kind\":\"train\""))
+        .count();
+    assert_eq!(
+        train_lines, 20,
+        "one metrics line per step, none repeated after the resume"
+    );
+}
+
+#[test]
+fn losses_fall_for_every_variant() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    for variant in [Variant::Reinbot, Variant::Gr1, Variant::Rwr] {
+        let mut cfg = config(&tmp.path().join(variant.name()), 60);
+        cfg.variant = variant;
+        cfg.val_every = 30;
+        cfg.optim.lr = 2e-3;
+        let s = train(&cfg, &TrainOptions::default()).unwrap();
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+        let (early, late) = (mean(&s.losses[..10]), mean(&s.losses[50..]));
+        assert!(
+            late < 0.8 * early,
+            "{}: train loss {early} → {late}",
+            variant.name()
+        );
+        let (v0, v1) = (s.first_val_loss.unwrap(), s.last_val_loss.unwrap());
+        assert!(v1 < v0, "{}: validation loss {v0} → {v1}", variant.name());
+    }
+}
+
+#[test]
+fn fine_tuning_starts_from_the_pretrained_weights() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let pre = config(&tmp.path().join("pre"), 10);
+    train(&pre, &TrainOptions::default()).unwrap();
+    let mut ft = config(&tmp.path().join("ft"), 5);
+    ft.stage = Stage::Finetune;
+    ft.init_from = Some(tmp.path().join("pre"));
+    ft.seed = 99;
+    let device = Device::flex();
+    let start = initial_network(&ft, &device).unwrap();
+    let trained =
+        reinbot_model::checkpoint::load(&model_dir(&tmp.path().join("pre")).unwrap(), &device)
+            .unwrap();
+    let fresh = initial_network(
+        &TrainConfig {
+            init_from: None,
+            ..ft.clone()
+        },
+        &device,
+    )
+    .unwrap();
+    let batch = synthetic_batch(start.config(), 2, 0, &device);
+    let out = |n: &reinbot_model::ReinboT| {
+        n.act(&n.observations(&batch))
+            .unwrap()
+            .arm
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap()
+    };
+    assert_eq!(out(&start), out(&trained));
+    assert_ne!(out(&start), out(&fresh));
+    // And the fine-tuning run itself trains on annotated episodes only.
+    let s = train(&ft, &TrainOptions::default()).unwrap();
+    assert_eq!(s.steps, 5);
+}
+
+#[test]
+fn a_bad_config_names_the_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("run.toml");
+    let mut text = config(&tmp.path().join("x"), 5).to_toml();
+    text = text.replace("reward_mode = \"dense_full\"", "reward_mode = 7");
+    std::fs::write(&path, text).unwrap();
+    let err = TrainConfig::from_toml(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("run.toml") && err.contains("reward_mode"),
+        "{err}"
+    );
+    let mut cfg = config(&tmp.path().join("y"), 5);
+    cfg.reward_mode = "dense".into();
+    let err = train(&cfg, &TrainOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("reward_mode") && err.contains("dense_full"),
+        "{err}"
+    );
+}

@@ -1,0 +1,215 @@
+//! `reinbot train` and `reinbot plot`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use reinbot_train::{Stage, TrainConfig, TrainOptions, Variant, train};
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Run config (TOML). Without it, the preset's defaults; flags override either.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// The dataset (after `reinbot reward`).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Run directory [default: runs/<variant>-<preset>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Model preset when no config is given: tiny, small, paper.
+    #[arg(long, default_value = "small")]
+    preset: String,
+    #[arg(long, value_parser = ["reinbot", "gr1", "rwr"])]
+    variant: Option<String>,
+    #[arg(long, value_parser = ["pretrain", "finetune"])]
+    stage: Option<String>,
+    /// Start from this run or model directory (fine-tuning).
+    #[arg(long)]
+    init_from: Option<PathBuf>,
+    #[arg(long, value_parser = ["sparse", "subgoal_sparse", "dense_single", "dense_full"])]
+    reward_mode: Option<String>,
+    /// Drop reward component i (1..4) from the RTG ("w/o r_i"); repeatable.
+    #[arg(long)]
+    without: Vec<usize>,
+    /// Expectile m of the RTG loss.
+    #[arg(long)]
+    expectile: Option<f64>,
+    /// λ, the weight of the RTG loss.
+    #[arg(long)]
+    rtg_weight: Option<f64>,
+    #[arg(long)]
+    seed: Option<u64>,
+    #[arg(long)]
+    steps: Option<usize>,
+    #[arg(long)]
+    epochs: Option<f64>,
+    #[arg(long)]
+    batch: Option<usize>,
+    #[arg(long)]
+    lr: Option<f64>,
+    #[arg(long)]
+    checkpoint_every: Option<usize>,
+    /// Continue the run in --out from its latest checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// Print the resolved config and stop.
+    #[arg(long)]
+    dry_run: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
+    let mut cfg = match &args.config {
+        Some(path) => TrainConfig::from_toml(path)?,
+        None => {
+            let dataset = args
+                .dataset
+                .clone()
+                .context("give --dataset (or a --config that names one)")?;
+            let variant = args.variant.clone().unwrap_or_else(|| "reinbot".into());
+            let out = args
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(format!("runs/{variant}-{}", args.preset)));
+            TrainConfig::for_preset(&args.preset, &dataset, &out)?
+        }
+    };
+    if let Some(d) = &args.dataset {
+        cfg.data.dataset = d.clone();
+    }
+    if let Some(o) = &args.out {
+        cfg.out = o.clone();
+    }
+    if let Some(v) = &args.variant {
+        cfg.variant = match v.as_str() {
+            "gr1" => Variant::Gr1,
+            "rwr" => Variant::Rwr,
+            _ => Variant::Reinbot,
+        };
+    }
+    if let Some(s) = &args.stage {
+        cfg.stage = if s == "finetune" {
+            Stage::Finetune
+        } else {
+            Stage::Pretrain
+        };
+    }
+    if let Some(p) = &args.init_from {
+        cfg.init_from = Some(p.clone());
+    }
+    if let Some(m) = &args.reward_mode {
+        cfg.reward_mode = m.clone();
+    }
+    for &i in &args.without {
+        if !(1..=4).contains(&i) {
+            bail!("--without takes a component 1..4, got {i}");
+        }
+        cfg.components[i - 1] = false;
+    }
+    if let Some(m) = args.expectile {
+        cfg.model.loss.expectile = m;
+    }
+    if let Some(l) = args.rtg_weight {
+        cfg.model.loss.rtg = l;
+    }
+    if let Some(s) = args.seed {
+        cfg.seed = s;
+    }
+    if let Some(s) = args.steps {
+        cfg.optim.max_steps = Some(s);
+    }
+    if let Some(e) = args.epochs {
+        cfg.optim.epochs = e;
+        if args.steps.is_none() {
+            cfg.optim.max_steps = None;
+        }
+    }
+    if let Some(b) = args.batch {
+        cfg.optim.batch = b;
+    }
+    if let Some(lr) = args.lr {
+        cfg.optim.lr = lr;
+    }
+    if let Some(c) = args.checkpoint_every {
+        cfg.checkpoint_every = c;
+    }
+    // Cameras take the dataset's image sizes.
+    if let Ok(ds) = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset) {
+        for cam in cfg.model.cameras.iter_mut() {
+            if let Some((_, f)) = ds.features().iter().find(|(k, _)| k == &cam.key)
+                && f.shape.len() == 3
+            {
+                cam.size = [f.shape[0], f.shape[1]];
+            }
+        }
+    }
+    Ok(cfg)
+}
+
+pub fn run(args: TrainArgs) -> Result<()> {
+    let cfg = resolve(&args)?;
+    if args.dry_run {
+        print!("{}", cfg.to_toml());
+        return Ok(());
+    }
+    eprintln!(
+        "training {} ({} preset, {} stage, reward {}) on {} → {}",
+        cfg.variant.name(),
+        cfg.model.preset,
+        if cfg.stage == Stage::Pretrain {
+            "pretrain"
+        } else {
+            "finetune"
+        },
+        cfg.reward_mode,
+        cfg.data.dataset.display(),
+        cfg.out.display()
+    );
+    let s = train(
+        &cfg,
+        &TrainOptions {
+            resume: args.resume,
+            progress: true,
+            stop_after: None,
+        },
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        let first = s.losses.first().copied().unwrap_or(f32::NAN);
+        let last = s.losses.last().copied().unwrap_or(f32::NAN);
+        println!(
+            "{} steps ({} windows) in {:.0} s, {:.1} samples/s; train loss {first:.4} → {last:.4}; validation {} → {}",
+            s.steps,
+            s.train_windows,
+            s.seconds,
+            s.samples_per_s,
+            s.first_val_loss.map_or("-".into(), |v| format!("{v:.4}")),
+            s.last_val_loss.map_or("-".into(), |v| format!("{v:.4}")),
+        );
+        println!(
+            "model: {}  curves: {}",
+            s.run_dir.join("model").display(),
+            s.run_dir.join("loss.png").display()
+        );
+    }
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct PlotArgs {
+    /// A run directory.
+    run: PathBuf,
+}
+
+pub fn plot(args: PlotArgs) -> Result<()> {
+    let metrics = args.run.join(reinbot_train::run::METRICS);
+    let img = reinbot_train::plot::loss_figure(&metrics, &args.run.display().to_string())?;
+    let out = args.run.join("loss.png");
+    reinbot_sim::image_io::write_png(&out, &img)?;
+    println!("{}", out.display());
+    Ok(())
+}
