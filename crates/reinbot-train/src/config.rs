@@ -160,6 +160,27 @@ impl TrainConfig {
         })
     }
 
+    /// Takes the camera sizes and the action width from the dataset's features (a model
+    /// preset assumes the built-in simulator's).
+    pub fn adapt_to_dataset(&mut self, ds: &reinbot_data::lerobot::LeRobotDataset) {
+        for cam in self.model.cameras.iter_mut() {
+            if let Some((_, f)) = ds.features().iter().find(|(k, _)| k == &cam.key)
+                && f.shape.len() == 3
+            {
+                cam.size = [f.shape[0], f.shape[1]];
+            }
+        }
+        if let Some((_, f)) = ds
+            .features()
+            .iter()
+            .find(|(k, _)| k == reinbot_data::episode::ACTION)
+            && let Some(&n) = f.shape.first()
+            && n >= 2
+        {
+            self.model.embodiment.action_arm_dim = n - 1;
+        }
+    }
+
     pub fn from_toml(path: &Path) -> Result<Self, TrainError> {
         let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
         let de = toml::Deserializer::parse(&text).map_err(|e| TrainError::Config {

@@ -4,6 +4,7 @@
 //! fine-tuning on the annotated part, the ReinboT / GR-1 / RWR variants, reward modes and
 //! component ablations; seeded and exactly resumable on CPU; checkpoints written atomically.
 
+pub mod bench;
 pub mod config;
 pub mod data;
 pub mod optim;

@@ -7,6 +7,28 @@ use reinbot_model::bench::bench_model;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
+    /// Table 1: GR-1, RWR and ReinboT under the reward modes, trained and evaluated on one
+    /// mixed dataset (writes table.md / table.json under --out, default runs/table1).
+    Table1(crate::study::StudyArgs),
+    /// Table 2: ReinboT without each reward component and without the RTG branch.
+    Table2(crate::study::StudyArgs),
+    /// Training samples/s through the data pipeline per preset: trainable ViT, frozen ViT
+    /// without and with the per-frame feature cache.
+    Train {
+        /// A rewarded dataset [default: collect the tiny recipe into --scratch].
+        #[arg(long)]
+        dataset: Option<std::path::PathBuf>,
+        #[arg(long, value_delimiter = ',', default_value = "tiny,small,paper")]
+        presets: Vec<String>,
+        #[arg(long, default_value_t = 8)]
+        batch: usize,
+        #[arg(long, default_value_t = 6)]
+        steps: usize,
+        #[arg(long, default_value = "runs/bench-train")]
+        scratch: std::path::PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Train-step and batch-1 inference time of the network per preset (CPU).
     Model {
         /// Presets to time.
@@ -26,6 +48,94 @@ pub enum BenchCommand {
 
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
+        BenchCommand::Table1(args) => {
+            let out = args.out.clone().unwrap_or_else(|| "runs/table1".into());
+            crate::study::run_study(
+                "Table 1: mixed-quality data, CALVIN-protocol chains",
+                &crate::study::table1_rows(),
+                &args,
+                &out,
+            )
+            .map(|_| ())
+        }
+        BenchCommand::Table2(args) => {
+            let out = args.out.clone().unwrap_or_else(|| "runs/table2".into());
+            crate::study::run_study(
+                "Table 2: reward ablations",
+                &crate::study::table2_rows(),
+                &args,
+                &out,
+            )
+            .map(|_| ())
+        }
+        BenchCommand::Train {
+            dataset,
+            presets,
+            batch,
+            steps,
+            scratch,
+            json,
+        } => {
+            let dataset = match dataset {
+                Some(d) => d,
+                None => {
+                    let d = scratch.join("data");
+                    if !d
+                        .join("meta")
+                        .join(reinbot_reward::dataset::CONFIG_FILE)
+                        .exists()
+                    {
+                        let recipe =
+                            reinbot_data::collect::Recipe::builtin("tiny").expect("builtin");
+                        reinbot_data::collect::collect(&recipe, &d, 0, true, &|_, _| {})?;
+                        reinbot_reward::dataset::reward_dataset(
+                            &d,
+                            &reinbot_reward::reward::RewardConfig::default(),
+                            true,
+                            0,
+                            &|_, _| {},
+                        )?;
+                    }
+                    d
+                }
+            };
+            let mut rows = Vec::new();
+            if !json {
+                println!(
+                    "{:<6} {:>6} {:>16} {:>18} {:>16} {:>8}",
+                    "preset",
+                    "batch",
+                    "trainable ViT",
+                    "frozen, no cache",
+                    "frozen, cached",
+                    "speedup"
+                );
+            }
+            for p in &presets {
+                let r = reinbot_train::bench::bench_train(&dataset, p, batch, steps, &scratch)?;
+                if !json {
+                    println!(
+                        "{:<6} {:>6} {:>16.2} {:>18.2} {:>16.2} {:>7.2}x",
+                        r.preset,
+                        r.batch,
+                        r.samples_per_s_trainable_vit,
+                        r.samples_per_s_frozen_uncached,
+                        r.samples_per_s_frozen_cached,
+                        r.cache_speedup
+                    );
+                }
+                rows.push(r);
+            }
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(
+                        &serde_json::json!({"unit": "samples/s", "threads": rayon::current_num_threads(), "results": rows})
+                    )?
+                );
+            }
+            Ok(())
+        }
         BenchCommand::Model {
             presets,
             batch,

@@ -2,9 +2,11 @@
 
 mod bench_cmd;
 mod data_cmd;
+mod eval_cmd;
 mod model_cmd;
 mod reward_cmd;
 mod sim_cmd;
+mod study;
 mod train_cmd;
 
 use clap::{Parser, Subcommand};
@@ -39,6 +41,11 @@ enum Command {
     Train(train_cmd::TrainArgs),
     /// Redraw a run's loss curves (RUN/loss.png) from its metrics.
     Plot(train_cmd::PlotArgs),
+    /// The whole pipeline on the built-in simulator: collect, reward, train ReinboT and GR-1
+    /// (small), evaluate both, print the comparison (writes runs/demo/).
+    Demo(study::StudyArgs),
+    /// Evaluate a policy on CALVIN-protocol chains in the built-in simulator.
+    Eval(eval_cmd::EvalArgs),
     /// The network: parameter summary, pretrained text encoder.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
@@ -63,6 +70,17 @@ fn main() -> anyhow::Result<()> {
         Command::Reward(args) => reward_cmd::run(args),
         Command::Train(args) => train_cmd::run(args),
         Command::Plot(args) => train_cmd::plot(args),
+        Command::Eval(args) => eval_cmd::run(args),
+        Command::Demo(args) => {
+            let out = args.out.clone().unwrap_or_else(|| "runs/demo".into());
+            study::run_study(
+                "reinbot demo: ReinboT vs GR-1 on mixed-quality data",
+                &study::demo_rows(),
+                &args,
+                &out,
+            )
+            .map(|_| ())
+        }
         Command::Model(cmd) => model_cmd::run(cmd),
         Command::Bench(cmd) => bench_cmd::run(cmd),
     }

@@ -136,15 +136,11 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     if let Some(c) = args.checkpoint_every {
         cfg.checkpoint_every = c;
     }
-    // Cameras take the dataset's image sizes.
-    if let Ok(ds) = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset) {
-        for cam in cfg.model.cameras.iter_mut() {
-            if let Some((_, f)) = ds.features().iter().find(|(k, _)| k == &cam.key)
-                && f.shape.len() == 3
-            {
-                cam.size = [f.shape[0], f.shape[1]];
-            }
-        }
+    // Without a config file, the preset's cameras and action width follow the dataset.
+    if args.config.is_none()
+        && let Ok(ds) = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset)
+    {
+        cfg.adapt_to_dataset(&ds);
     }
     Ok(cfg)
 }

@@ -1,0 +1,81 @@
+//! Harness sanity: the scripted expert, run as a policy through the same harness, completes
+//! nearly every chain; a randomly initialised network completes almost nothing.
+
+use burn::prelude::*;
+use reinbot_eval::{ChunkExecution, EvalConfig, ExpertPolicy, NetworkPolicy, evaluate};
+use reinbot_model::ModelConfig;
+use reinbot_sim::config::SimConfig;
+use reinbot_train::Processor;
+
+#[test]
+fn the_expert_through_the_harness_scores_at_least_4_5() {
+    let cfg = EvalConfig {
+        chains: 12,
+        envs: 6,
+        seed: 1,
+        ..Default::default()
+    };
+    let mut policy = ExpertPolicy::new(cfg.envs);
+    let r = evaluate(&mut policy, "expert", &SimConfig::default(), &cfg).unwrap();
+    assert_eq!(r.chains, 12);
+    assert!(
+        r.avg_seq_len >= 4.5,
+        "expert average length {}",
+        r.avg_seq_len
+    );
+    assert!(
+        r.chain_sr.windows(2).all(|w| w[0] >= w[1]),
+        "{:?}",
+        r.chain_sr
+    );
+    assert!(
+        r.avg_seq_len_interval[0] <= r.avg_seq_len && r.avg_seq_len <= r.avg_seq_len_interval[1]
+    );
+    // Same seed, same chains, same result.
+    let mut again = ExpertPolicy::new(cfg.envs);
+    let r2 = evaluate(&mut again, "expert", &SimConfig::default(), &cfg).unwrap();
+    assert_eq!(r.chain_sr, r2.chain_sr);
+}
+
+#[test]
+fn a_random_network_scores_about_zero() {
+    let model = ModelConfig::preset("tiny").unwrap();
+    let device = Device::flex();
+    device.seed(4);
+    let net = model.init(&device).unwrap();
+    let processor = Processor {
+        state_arm: (0..6).collect(),
+        state_gripper: 11,
+        action_arm: (0..4).collect(),
+        action_gripper: 4,
+        action_dim: 5,
+        state_mean: vec![0.0; 6],
+        state_std: vec![0.1; 6],
+        action_mean: vec![0.0; 4],
+        action_std: vec![0.005, 0.005, 0.005, 0.04],
+        rtg_scale: 1.0,
+        reward_mode: "dense_full".into(),
+        components: [true; 4],
+        cameras: model
+            .cameras
+            .iter()
+            .map(|c| (c.key.clone(), c.size))
+            .collect(),
+        variant: "reinbot".into(),
+    };
+    let cfg = EvalConfig {
+        chains: 4,
+        envs: 4,
+        ep_len: 60,
+        ..Default::default()
+    };
+    let mut policy = NetworkPolicy::new(net, processor, cfg.envs, ChunkExecution::First, device);
+    let r = evaluate(&mut policy, "random", &SimConfig::default(), &cfg).unwrap();
+    assert!(
+        r.avg_seq_len <= 0.5,
+        "a random network reached {}",
+        r.avg_seq_len
+    );
+    // It did act: one RTG prediction per step of every environment.
+    assert_eq!(r.predicted_rtg.len() as u64, r.env_steps);
+}

@@ -1,0 +1,144 @@
+//! `reinbot eval`: the CALVIN protocol in the built-in simulator.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::Args;
+use reinbot_eval::{
+    ChunkExecution, EvalConfig, EvalResults, ExpertPolicy, NetworkPolicy, evaluate, table,
+};
+use reinbot_sim::config::SimConfig;
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A run or model directory to evaluate.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Run the scripted expert through the same harness instead.
+    #[arg(long)]
+    pub expert: bool,
+    #[arg(long, default_value_t = 100)]
+    pub chains: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Evaluate under several seeds (seed, seed+1, …) and report the spread.
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
+    /// standard, unseen_instructions, background, distractors, unseen_objects.
+    #[arg(long, default_value = "standard")]
+    pub suite: String,
+    /// Steps per subtask.
+    #[arg(long, default_value_t = 240)]
+    pub ep_len: u32,
+    /// Environments stepped together (one batched forward pass for all).
+    #[arg(long, default_value_t = 16)]
+    pub envs: usize,
+    #[arg(long, value_parser = ["first", "chunk", "ensemble"], default_value = "first")]
+    pub execution: String,
+    /// GIFs of the first N chains.
+    #[arg(long, default_value_t = 3)]
+    pub gifs: usize,
+    /// Where results.json and the GIFs go [default: CHECKPOINT/eval-SUITE, or runs/eval-expert].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print results.json to stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn execution(name: &str) -> ChunkExecution {
+    match name {
+        "chunk" => ChunkExecution::Chunk,
+        "ensemble" => ChunkExecution::Ensemble,
+        _ => ChunkExecution::First,
+    }
+}
+
+/// Evaluates under each seed; the results, one per seed.
+pub fn evaluate_args(
+    args: &EvalArgs,
+    name: &str,
+    out: &std::path::Path,
+    progress: bool,
+) -> Result<Vec<EvalResults>> {
+    let mut all = Vec::new();
+    for k in 0..args.seeds.max(1) {
+        let cfg = EvalConfig {
+            chains: args.chains,
+            seed: args.seed + k,
+            ep_len: args.ep_len,
+            suite: args.suite.clone(),
+            envs: args.envs,
+            gifs: if k == 0 { args.gifs } else { 0 },
+            gif_dir: Some(out.join("gifs")),
+            progress,
+        };
+        let r = if args.expert {
+            evaluate(
+                &mut ExpertPolicy::new(cfg.envs),
+                name,
+                &SimConfig::default(),
+                &cfg,
+            )?
+        } else {
+            let ckpt = args.checkpoint.as_ref().expect("checked");
+            let mut policy = NetworkPolicy::load(
+                ckpt,
+                cfg.envs.min(cfg.chains).max(1),
+                execution(&args.execution),
+            )?;
+            evaluate(&mut policy, name, &SimConfig::default(), &cfg)?
+        };
+        all.push(r);
+    }
+    Ok(all)
+}
+
+pub fn run(args: EvalArgs) -> Result<()> {
+    if args.expert == args.checkpoint.is_some() {
+        bail!("give exactly one of --checkpoint RUN and --expert");
+    }
+    let name = if args.expert {
+        "expert".to_string()
+    } else {
+        args.checkpoint.as_ref().unwrap().display().to_string()
+    };
+    let out = args.out.clone().unwrap_or_else(|| match &args.checkpoint {
+        Some(c) => c.join(format!("eval-{}", args.suite)),
+        None => PathBuf::from("runs/eval-expert"),
+    });
+    std::fs::create_dir_all(&out)?;
+    let results = evaluate_args(&args, &name, &out, !args.json)?;
+    let lens: Vec<f64> = results.iter().map(|r| r.avg_seq_len).collect();
+    let mean = lens.iter().sum::<f64>() / lens.len() as f64;
+    let std = (lens.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / lens.len() as f64).sqrt();
+    let json = serde_json::json!({
+        "avg_seq_len": results[0].avg_seq_len,
+        "chain_sr": results[0].chain_sr,
+        "per_task": results[0].per_task,
+        "seed": results[0].seed,
+        "interval": results[0].avg_seq_len_interval,
+        "seeds": results.iter().map(|r| r.seed).collect::<Vec<_>>(),
+        "avg_seq_len_per_seed": lens,
+        "avg_seq_len_mean": mean,
+        "avg_seq_len_std": std,
+        "env_steps_per_s": results[0].env_steps_per_s,
+        "results": results,
+    });
+    let path = out.join("results.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&json)?)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&json)?);
+    } else {
+        print!("{}", table(&results));
+        if results.len() > 1 {
+            println!("avg len over {} seeds: {mean:.3} ± {std:.3}", results.len());
+        }
+        println!(
+            "{} env steps/s · results: {}",
+            results[0].env_steps_per_s.round(),
+            path.display()
+        );
+    }
+    Ok(())
+}

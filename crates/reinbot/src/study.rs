@@ -1,0 +1,395 @@
+//! Studies that train and evaluate several variants on one mixed dataset: `reinbot demo`
+//! (ReinboT vs GR-1, small), `reinbot bench table1` (the paper's Table 1 rows) and
+//! `reinbot bench table2` (reward ablations).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use reinbot_data::collect::{Recipe, collect};
+use reinbot_eval::{EvalConfig, EvalResults, NetworkPolicy, evaluate, table};
+use reinbot_reward::reward::RewardConfig;
+use reinbot_sim::config::SimConfig;
+use reinbot_train::{Stage, TrainConfig, TrainOptions, Variant, train};
+use serde::Serialize;
+
+#[derive(Args, Clone)]
+pub struct StudyArgs {
+    /// Output folder (dataset, runs, tables, plots).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Data recipe: tiny, demo, paper or a TOML file.
+    #[arg(long, default_value = "demo")]
+    pub recipe: String,
+    /// Model preset.
+    #[arg(long, default_value = "small")]
+    pub preset: String,
+    /// Pre-training steps on all data.
+    #[arg(long, default_value_t = 150)]
+    pub pretrain_steps: usize,
+    /// Fine-tuning steps on the annotated episodes.
+    #[arg(long, default_value_t = 50)]
+    pub finetune_steps: usize,
+    #[arg(long, default_value_t = 8)]
+    pub batch: usize,
+    /// Evaluation chains per variant.
+    #[arg(long, default_value_t = 20)]
+    pub chains: usize,
+    #[arg(long, default_value_t = 240)]
+    pub ep_len: u32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 10)]
+    pub envs: usize,
+    /// Recollect the dataset and retrain everything.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// One row of a study.
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub name: &'static str,
+    pub variant: Variant,
+    pub reward_mode: &'static str,
+    pub without: Option<usize>,
+    /// GR-1 trained on the annotated episodes only (no pre-training).
+    pub annotated_only: bool,
+}
+
+pub fn demo_rows() -> Vec<Row> {
+    vec![
+        Row {
+            name: "ReinboT (dense, full)",
+            variant: Variant::Reinbot,
+            reward_mode: "dense_full",
+            without: None,
+            annotated_only: false,
+        },
+        Row {
+            name: "GR-1 (all data)",
+            variant: Variant::Gr1,
+            reward_mode: "dense_full",
+            without: None,
+            annotated_only: false,
+        },
+    ]
+}
+
+pub fn table1_rows() -> Vec<Row> {
+    let r = |name, variant, reward_mode, annotated_only| Row {
+        name,
+        variant,
+        reward_mode,
+        without: None,
+        annotated_only,
+    };
+    vec![
+        r("GR-1 (annotated data)", Variant::Gr1, "dense_full", true),
+        r("GR-1 (all data)", Variant::Gr1, "dense_full", false),
+        r("RWR (sparse)", Variant::Rwr, "sparse", false),
+        r(
+            "RWR (sub-goal sparse)",
+            Variant::Rwr,
+            "subgoal_sparse",
+            false,
+        ),
+        r("RWR (dense)", Variant::Rwr, "dense_single", false),
+        r("ReinboT (sparse)", Variant::Reinbot, "sparse", false),
+        r(
+            "ReinboT (sub-goal sparse)",
+            Variant::Reinbot,
+            "subgoal_sparse",
+            false,
+        ),
+        r(
+            "ReinboT (dense, single)",
+            Variant::Reinbot,
+            "dense_single",
+            false,
+        ),
+        r(
+            "ReinboT (dense, full)",
+            Variant::Reinbot,
+            "dense_full",
+            false,
+        ),
+    ]
+}
+
+pub fn table2_rows() -> Vec<Row> {
+    let w = |name, i| Row {
+        name,
+        variant: Variant::Reinbot,
+        reward_mode: "dense_full",
+        without: Some(i),
+        annotated_only: false,
+    };
+    vec![
+        Row {
+            name: "ReinboT (full)",
+            variant: Variant::Reinbot,
+            reward_mode: "dense_full",
+            without: None,
+            annotated_only: false,
+        },
+        w("w/o r1 (sub-goal achievement)", 1),
+        w("w/o r2 (task progress)", 2),
+        w("w/o r3 (behaviour smoothness)", 3),
+        w("w/o r4 (task completion)", 4),
+        Row {
+            name: "w/o ReturnToGo (GR-1)",
+            variant: Variant::Gr1,
+            reward_mode: "dense_full",
+            without: None,
+            annotated_only: false,
+        },
+    ]
+}
+
+#[derive(Serialize)]
+struct StudyRecord<'a> {
+    rows: Vec<(String, &'a EvalResults, f64)>,
+    preset: &'a str,
+    recipe: &'a str,
+    pretrain_steps: usize,
+    finetune_steps: usize,
+    batch: usize,
+    seed: u64,
+    chains: usize,
+    seconds: f64,
+}
+
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect::<String>()
+        .split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+fn load_recipe(name: &str) -> Result<Recipe> {
+    match Recipe::builtin(name) {
+        Some(r) => Ok(r),
+        None => Ok(Recipe::from_toml(Path::new(name))?),
+    }
+}
+
+/// Collects and rewards the study's dataset unless it is already there.
+pub fn dataset(args: &StudyArgs, out: &Path) -> Result<PathBuf> {
+    let data = out.join("data");
+    let rewarded = data.join("meta").join(reinbot_reward::dataset::CONFIG_FILE);
+    if rewarded.exists() && !args.force {
+        eprintln!("using the dataset in {}", data.display());
+        return Ok(data);
+    }
+    let mut recipe = load_recipe(&args.recipe)?;
+    recipe.seed = args.seed;
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template("collect {bar:30} {pos}/{len} episodes [{elapsed} < {eta}]")
+            .expect("template"),
+    );
+    let t = Instant::now();
+    let s = collect(&recipe, &data, 0, true, &|d, n| {
+        bar.set_length(n as u64);
+        bar.set_position(d as u64);
+    })?;
+    bar.finish_and_clear();
+    eprintln!(
+        "collected {} episodes ({} frames) in {:.0} s",
+        s.written.episodes,
+        s.written.frames,
+        t.elapsed().as_secs_f64()
+    );
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template("reward  {bar:30} {pos}/{len} episodes [{elapsed} < {eta}]")
+            .expect("template"),
+    );
+    let t = Instant::now();
+    reinbot_reward::dataset::reward_dataset(&data, &RewardConfig::default(), true, 0, &|d, n| {
+        bar.set_length(n as u64);
+        bar.set_position(d as u64);
+    })?;
+    bar.finish_and_clear();
+    eprintln!("rewards computed in {:.0} s", t.elapsed().as_secs_f64());
+    Ok(data)
+}
+
+fn train_row(row: &Row, args: &StudyArgs, data: &Path, dir: &Path) -> Result<PathBuf> {
+    let base = |stage: Stage, out: PathBuf, steps: usize| -> Result<TrainConfig> {
+        let mut cfg = TrainConfig::for_preset(&args.preset, data, &out)?;
+        cfg.variant = row.variant;
+        cfg.reward_mode = row.reward_mode.into();
+        if let Some(i) = row.without {
+            cfg.components[i - 1] = false;
+        }
+        cfg.stage = stage;
+        cfg.seed = args.seed;
+        cfg.optim.batch = args.batch;
+        cfg.optim.max_steps = Some(steps);
+        cfg.optim.warmup_epochs = 0.0;
+        cfg.checkpoint_every = steps.max(1);
+        cfg.val_every = (steps / 4).max(1);
+        cfg.val_windows = 64;
+        cfg.adapt_to_dataset(&reinbot_data::lerobot::LeRobotDataset::open(data)?);
+        Ok(cfg)
+    };
+    let run = |cfg: &TrainConfig| -> Result<()> {
+        if cfg.out.join("model").join("model.safetensors").exists() && !args.force {
+            return Ok(());
+        }
+        let _ = std::fs::remove_dir_all(&cfg.out);
+        let s = train(
+            cfg,
+            &TrainOptions {
+                progress: true,
+                ..Default::default()
+            },
+        )?;
+        eprintln!(
+            "  {} steps in {:.0} s ({:.1} samples/s), loss {:.3} → {:.3}",
+            s.steps,
+            s.seconds,
+            s.samples_per_s,
+            s.losses.first().copied().unwrap_or(f32::NAN),
+            s.losses.last().copied().unwrap_or(f32::NAN)
+        );
+        Ok(())
+    };
+    let mut last = None;
+    if !row.annotated_only && args.pretrain_steps > 0 {
+        let cfg = base(Stage::Pretrain, dir.join("pretrain"), args.pretrain_steps)?;
+        eprintln!("{}: pre-training on all data", row.name);
+        run(&cfg)?;
+        last = Some(cfg.out.clone());
+    }
+    let ft_steps = if row.annotated_only {
+        args.pretrain_steps + args.finetune_steps
+    } else {
+        args.finetune_steps
+    };
+    if ft_steps > 0 {
+        let mut cfg = base(Stage::Finetune, dir.join("finetune"), ft_steps)?;
+        cfg.init_from = last.clone();
+        eprintln!("{}: fine-tuning on annotated data", row.name);
+        run(&cfg)?;
+        last = Some(cfg.out.clone());
+    }
+    last.context("nothing to train: both step counts are 0")
+}
+
+/// Trains and evaluates every row; writes `table.md`, `table.json` and plots into `out`.
+pub fn run_study(
+    title: &str,
+    rows: &[Row],
+    args: &StudyArgs,
+    out: &Path,
+) -> Result<Vec<(String, EvalResults)>> {
+    let started = Instant::now();
+    std::fs::create_dir_all(out)?;
+    let data = dataset(args, out)?;
+    let mut results = Vec::new();
+    for row in rows {
+        let dir = out.join(slug(row.name));
+        let model = train_row(row, args, &data, &dir)?;
+        let cfg = EvalConfig {
+            chains: args.chains,
+            seed: args.seed,
+            ep_len: args.ep_len,
+            suite: "standard".into(),
+            envs: args.envs,
+            gifs: 2,
+            gif_dir: Some(dir.join("gifs")),
+            progress: true,
+        };
+        eprintln!("{}: evaluating {} chains", row.name, cfg.chains);
+        let mut policy = NetworkPolicy::load(
+            &model,
+            cfg.envs.min(cfg.chains).max(1),
+            reinbot_eval::ChunkExecution::First,
+        )?;
+        let r = evaluate(&mut policy, row.name, &SimConfig::default(), &cfg)?;
+        std::fs::write(dir.join("results.json"), serde_json::to_string_pretty(&r)?)?;
+        if !r.predicted_rtg.is_empty() {
+            rtg_figure(&data, &r, &dir.join("rtg_predicted_vs_data.png"))?;
+        }
+        results.push((row.name.to_string(), r));
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let only: Vec<EvalResults> = results.iter().map(|r| r.1.clone()).collect();
+    let md = format!(
+        "# {title}\n\npreset `{}`, recipe `{}`, pre-training {} + fine-tuning {} steps at batch {}, seed {}, {} chains of 5, EP_LEN {}; {:.0} s in all (`{}`).\n\n{}",
+        args.preset,
+        args.recipe,
+        args.pretrain_steps,
+        args.finetune_steps,
+        args.batch,
+        args.seed,
+        args.chains,
+        args.ep_len,
+        seconds,
+        std::env::args().collect::<Vec<_>>().join(" "),
+        table(&only)
+    );
+    std::fs::write(out.join("table.md"), &md)?;
+    let record = StudyRecord {
+        rows: results
+            .iter()
+            .map(|(n, r)| (n.clone(), r, r.avg_seq_len))
+            .collect(),
+        preset: &args.preset,
+        recipe: &args.recipe,
+        pretrain_steps: args.pretrain_steps,
+        finetune_steps: args.finetune_steps,
+        batch: args.batch,
+        seed: args.seed,
+        chains: args.chains,
+        seconds,
+    };
+    std::fs::write(
+        out.join("table.json"),
+        serde_json::to_string_pretty(&record)?,
+    )?;
+    println!("{md}");
+    println!("{:.0} s; tables and plots in {}", seconds, out.display());
+    Ok(results)
+}
+
+/// Fig. 5: the RTG the policy predicted during evaluation against the dataset's RTG.
+fn rtg_figure(data: &Path, r: &EvalResults, out: &Path) -> Result<()> {
+    let ds = reinbot_data::lerobot::LeRobotDataset::open(data)?;
+    let mut data_rtg = Vec::new();
+    for e in 0..ds.episodes().len() {
+        let ep = ds.read_episode(e)?;
+        if let Some((d, v)) = ep.f32(reinbot_reward::dataset::RTG) {
+            data_rtg.extend(v.chunks(d).map(|row| row[0] as f64));
+        }
+    }
+    let predicted: Vec<f64> = r.predicted_rtg.iter().map(|x| *x as f64).collect();
+    let img = reinbot_reward::plot::histogram_figure(
+        &format!(
+            "{}: predicted RTG during evaluation vs the dataset's RTG",
+            r.policy
+        ),
+        "return-to-go (total)",
+        &[
+            ("dataset".into(), data_rtg),
+            ("predicted".into(), predicted),
+        ],
+        40,
+    );
+    reinbot_sim::image_io::write_png(out, &img)?;
+    Ok(())
+}
