@@ -154,8 +154,89 @@ impl NetworkPolicy {
         }
     }
 
-    /// One batched forward pass for the slots that need a new chunk.
-    fn plan(&mut self, slots: &[usize]) -> Result<Vec<Vec<[f32; ACTION_DIM]>>, EvalError> {
+    /// Appends each slot's newest observation to its window: the frames of every camera
+    /// (`images[i][c]`, model camera order) are encoded now, all slots of a camera in one batch;
+    /// `states[i]` is the raw state row.
+    pub fn observe(
+        &mut self,
+        slots: &[usize],
+        images: &[Vec<&Image>],
+        states: &[&[f32]],
+    ) -> Result<(), EvalError> {
+        let cfg = self.net.config().clone();
+        let t = cfg.backbone.history;
+        for (i, &s) in slots.iter().enumerate() {
+            if self.slots.get(s).is_none_or(|x| x.is_none()) {
+                return Err(EvalError::Policy(format!("slot {s} was not begun")));
+            }
+            let need = self
+                .processor
+                .state_arm
+                .iter()
+                .chain([&self.processor.state_gripper])
+                .max()
+                .copied()
+                .unwrap_or(0);
+            if states[i].len() <= need {
+                return Err(EvalError::Policy(format!(
+                    "the state has {} values; the processor reads index {need}",
+                    states[i].len()
+                )));
+            }
+        }
+        for (c, cam) in cfg.cameras.iter().enumerate() {
+            let mut imgs = Vec::with_capacity(slots.len());
+            for per in images {
+                let img = per.get(c).ok_or_else(|| {
+                    EvalError::Policy(format!("no image for camera `{}`", cam.key))
+                })?;
+                imgs.push(image_tensor(img, cam.size, &self.device)?);
+            }
+            let tokens = self.net.vision.encode(Tensor::stack(imgs, 0), c); // [b, latents + 1, h]
+            let [_, n, h] = tokens.dims();
+            for (i, &s) in slots.iter().enumerate() {
+                let slot = self.slots[s].as_mut().expect("checked above");
+                slot.frames[c]
+                    .push_back(tokens.clone().slice([i..i + 1, 0..n, 0..h]).reshape([n, h]));
+                if slot.frames[c].len() > t {
+                    slot.frames[c].pop_front();
+                }
+            }
+        }
+        for (i, &s) in slots.iter().enumerate() {
+            let state = self.processor.state(states[i]);
+            let slot = self.slots[s].as_mut().expect("checked above");
+            slot.states.push_back(state);
+            if slot.states.len() > t {
+                slot.states.pop_front();
+            }
+        }
+        Ok(())
+    }
+
+    /// Starts a fresh window for `slot` with `instruction`.
+    pub fn reset_slot(&mut self, slot: usize, instruction: &str) {
+        if slot >= self.slots.len() {
+            self.slots.resize_with(slot + 1, || None);
+        }
+        self.slots[slot] = Some(Slot {
+            instruction: instruction.to_string(),
+            frames: self
+                .net
+                .config()
+                .cameras
+                .iter()
+                .map(|_| VecDeque::new())
+                .collect(),
+            states: VecDeque::new(),
+            queued: VecDeque::new(),
+            chunks: VecDeque::new(),
+            step: 0,
+        });
+    }
+
+    /// One batched forward pass for `slots`: each slot's predicted chunk of raw actions.
+    pub fn plan(&mut self, slots: &[usize]) -> Result<Vec<Vec<[f32; ACTION_DIM]>>, EvalError> {
         let cfg = self.net.config().clone();
         let t = cfg.backbone.history;
         let b = slots.len();
@@ -253,20 +334,7 @@ impl Policy for NetworkPolicy {
     }
 
     fn begin(&mut self, slot: usize, _: Task, instruction: &str, _: &Env, _: u64) {
-        self.slots[slot] = Some(Slot {
-            instruction: instruction.to_string(),
-            frames: self
-                .net
-                .config()
-                .cameras
-                .iter()
-                .map(|_| VecDeque::new())
-                .collect(),
-            states: VecDeque::new(),
-            queued: VecDeque::new(),
-            chunks: VecDeque::new(),
-            step: 0,
-        });
+        self.reset_slot(slot, instruction);
     }
 
     fn act(
@@ -276,38 +344,23 @@ impl Policy for NetworkPolicy {
         _: &[&Env],
     ) -> Result<Vec<[f32; ACTION_DIM]>, EvalError> {
         let cfg = self.net.config().clone();
-        let t = cfg.backbone.history;
-        // Encode only the newest frame of each slot, all slots of a camera in one batch.
-        for (c, cam) in cfg.cameras.iter().enumerate() {
-            let mut imgs = Vec::with_capacity(slots.len());
-            for o in obs {
+        let mut images: Vec<Vec<&Image>> = Vec::with_capacity(obs.len());
+        for o in obs {
+            let mut per = Vec::new();
+            for cam in &cfg.cameras {
                 let img = if cam.key.contains("gripper") {
                     o.rgb_gripper.as_ref()
                 } else {
                     o.rgb_static.as_ref()
-                }
-                .ok_or_else(|| EvalError::Policy("the observation has no camera image".into()))?;
-                imgs.push(image_tensor(img, cam.size, &self.device)?);
+                };
+                per.push(img.ok_or_else(|| {
+                    EvalError::Policy("the observation has no camera image".into())
+                })?);
             }
-            let tokens = self.net.vision.encode(Tensor::stack(imgs, 0), c); // [b, latents + 1, h]
-            let [_, n, h] = tokens.dims();
-            for (i, &s) in slots.iter().enumerate() {
-                let slot = self.slots[s].as_mut().expect("slot begun");
-                slot.frames[c]
-                    .push_back(tokens.clone().slice([i..i + 1, 0..n, 0..h]).reshape([n, h]));
-                if slot.frames[c].len() > t {
-                    slot.frames[c].pop_front();
-                }
-            }
+            images.push(per);
         }
-        for (i, &s) in slots.iter().enumerate() {
-            let state = self.processor.state(&obs[i].robot_obs);
-            let slot = self.slots[s].as_mut().expect("slot begun");
-            slot.states.push_back(state);
-            if slot.states.len() > t {
-                slot.states.pop_front();
-            }
-        }
+        let states: Vec<&[f32]> = obs.iter().map(|o| &o.robot_obs[..]).collect();
+        self.observe(slots, &images, &states)?;
         let need: Vec<usize> = slots
             .iter()
             .copied()

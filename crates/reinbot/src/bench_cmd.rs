@@ -29,6 +29,18 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Round-trip latency of `reinbot serve` on loopback (p50 / p99) for 1 and N clients,
+    /// against the same policy called in-process.
+    Serve {
+        #[arg(long, value_delimiter = ',', default_value = "tiny,small")]
+        presets: Vec<String>,
+        #[arg(long, value_delimiter = ',', default_value = "1,8")]
+        clients: Vec<usize>,
+        #[arg(long, default_value_t = 30)]
+        requests: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Train-step and batch-1 inference time of the network per preset (CPU).
     Model {
         /// Presets to time.
@@ -131,6 +143,46 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                     "{}",
                     serde_json::to_string_pretty(
                         &serde_json::json!({"unit": "samples/s", "threads": rayon::current_num_threads(), "results": rows})
+                    )?
+                );
+            }
+            Ok(())
+        }
+        BenchCommand::Serve {
+            presets,
+            clients,
+            requests,
+            json,
+        } => {
+            let mut rows = Vec::new();
+            if !json {
+                println!(
+                    "{:<6} {:>8} {:>9} {:>9} {:>16} {:>8}",
+                    "preset", "clients", "p50 ms", "p99 ms", "in-process ms", "ratio"
+                );
+            }
+            for p in &presets {
+                for &c in &clients {
+                    let r = reinbot_serve::bench::bench_latency(p, c.max(1), requests.max(1))?;
+                    if !json {
+                        println!(
+                            "{:<6} {:>8} {:>9.2} {:>9.2} {:>16.2} {:>7.2}x",
+                            r.preset,
+                            r.clients,
+                            r.p50_ms,
+                            r.p99_ms,
+                            r.in_process_p50_ms,
+                            r.p50_over_in_process
+                        );
+                    }
+                    rows.push(r);
+                }
+            }
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(
+                        &serde_json::json!({"transport": "websocket on loopback", "results": rows})
                     )?
                 );
             }

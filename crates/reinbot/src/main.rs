@@ -5,6 +5,7 @@ mod data_cmd;
 mod eval_cmd;
 mod model_cmd;
 mod reward_cmd;
+mod serve_cmd;
 mod sim_cmd;
 mod study;
 mod train_cmd;
@@ -46,6 +47,8 @@ enum Command {
     Demo(study::StudyArgs),
     /// Evaluate a policy on CALVIN-protocol chains in the built-in simulator.
     Eval(eval_cmd::EvalArgs),
+    /// Serve a policy over openpi's websocket + msgpack-numpy protocol (robots, simulators).
+    Serve(serve_cmd::ServeArgs),
     /// The network: parameter summary, pretrained text encoder.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
@@ -81,6 +84,7 @@ fn main() -> anyhow::Result<()> {
             )
             .map(|_| ())
         }
+        Command::Serve(args) => serve_cmd::run(args),
         Command::Model(cmd) => model_cmd::run(cmd),
         Command::Bench(cmd) => bench_cmd::run(cmd),
     }

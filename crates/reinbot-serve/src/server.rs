@@ -1,0 +1,376 @@
+//! The server: one thread per client, each with its own observation history (a one-slot
+//! [`NetworkPolicy`]) over a shared network. The openpi handshake: a msgpack metadata frame on
+//! connect, then request/response msgpack maps; an error goes to that client as a text frame
+//! followed by close code 1011, and the other clients are not affected. `GET /healthz` answers
+//! `OK`.
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use burn::prelude::*;
+use reinbot_eval::{ChunkExecution, NetworkPolicy};
+use reinbot_model::{ReinboT, checkpoint};
+use reinbot_sim::render::Image;
+use reinbot_train::Processor;
+use rmpv::Value;
+use tungstenite::handshake::server::{ErrorResponse, Request, Response};
+use tungstenite::protocol::WebSocketConfig;
+use tungstenite::protocol::frame::CloseFrame;
+use tungstenite::protocol::frame::coding::CloseCode;
+use tungstenite::{Message, WebSocket};
+
+use crate::ServeError;
+use crate::numpy::{decode_array, encode_f32, field, pack, unpack};
+
+/// Which request fields feed the model.
+#[derive(Debug, Clone)]
+pub struct KeyMap {
+    /// Request key of each model camera, in model camera order.
+    pub cameras: Vec<String>,
+    pub state: String,
+    pub prompt: String,
+}
+
+#[derive(Debug, Clone)]
+pub struct ServeConfig {
+    pub keys: Option<KeyMap>,
+    /// Larger messages are refused (with an error to that client).
+    pub max_message_bytes: usize,
+    /// Clients must send `Authorization: Api-Key <key>` when set.
+    pub api_key: Option<String>,
+}
+
+impl Default for ServeConfig {
+    fn default() -> Self {
+        Self {
+            keys: None,
+            max_message_bytes: 16 << 20,
+            api_key: None,
+        }
+    }
+}
+
+/// openpi's usual names: the first camera is `observation/image`, a gripper camera
+/// `observation/wrist_image`.
+pub fn default_keys(model: &reinbot_model::ModelConfig) -> KeyMap {
+    KeyMap {
+        cameras: model
+            .cameras
+            .iter()
+            .map(|c| {
+                if c.key.contains("gripper") || c.key.contains("wrist") {
+                    "observation/wrist_image".into()
+                } else {
+                    "observation/image".into()
+                }
+            })
+            .collect(),
+        state: "observation/state".into(),
+        prompt: "prompt".into(),
+    }
+}
+
+struct Shared {
+    net: ReinboT,
+    processor: Processor,
+    keys: KeyMap,
+    cfg: ServeConfig,
+    metadata: Vec<u8>,
+}
+
+pub struct Server {
+    listener: TcpListener,
+    shared: Arc<Shared>,
+}
+
+impl Server {
+    /// Loads the policy in `model` (a run or model directory) and binds `addr`.
+    pub fn bind(addr: &str, model: &Path, cfg: ServeConfig) -> Result<Self, ServeError> {
+        let dir =
+            reinbot_train::run::model_dir(model).map_err(|e| ServeError::Load(e.to_string()))?;
+        let device = Device::flex();
+        let net = checkpoint::load(&dir, &device)?;
+        let processor: Processor = serde_json::from_value(checkpoint::load_processor(&dir)?)
+            .map_err(|e| ServeError::Load(format!("{}: processor.json: {e}", dir.display())))?;
+        Self::with_policy(addr, net, processor, cfg)
+    }
+
+    pub fn with_policy(
+        addr: &str,
+        net: ReinboT,
+        processor: Processor,
+        cfg: ServeConfig,
+    ) -> Result<Self, ServeError> {
+        let keys = cfg
+            .keys
+            .clone()
+            .unwrap_or_else(|| default_keys(net.config()));
+        if keys.cameras.len() != net.config().cameras.len() {
+            return Err(ServeError::Load(format!(
+                "{} camera keys for a model with {} cameras",
+                keys.cameras.len(),
+                net.config().cameras.len()
+            )));
+        }
+        let m = net.config();
+        let metadata = Value::Map(vec![
+            ("policy".into(), "reinbot".into()),
+            ("variant".into(), processor.variant.clone().into()),
+            ("preset".into(), m.preset.clone().into()),
+            ("action_dim".into(), (processor.action_dim as u64).into()),
+            ("action_horizon".into(), (m.embodiment.chunk as u64).into()),
+            ("history".into(), (m.backbone.history as u64).into()),
+            (
+                "image_keys".into(),
+                Value::Array(keys.cameras.iter().map(|k| k.as_str().into()).collect()),
+            ),
+            (
+                "image_sizes".into(),
+                Value::Array(
+                    m.cameras
+                        .iter()
+                        .map(|c| {
+                            Value::Array(vec![
+                                (c.size[0] as u64).into(),
+                                (c.size[1] as u64).into(),
+                                3u64.into(),
+                            ])
+                        })
+                        .collect(),
+                ),
+            ),
+            ("state_key".into(), keys.state.as_str().into()),
+            ("prompt_key".into(), keys.prompt.as_str().into()),
+        ]);
+        let listener =
+            TcpListener::bind(addr).map_err(|e| ServeError::Io(format!("bind {addr}: {e}")))?;
+        Ok(Self {
+            listener,
+            shared: Arc::new(Shared {
+                net,
+                processor,
+                keys,
+                cfg,
+                metadata: pack(&metadata),
+            }),
+        })
+    }
+
+    pub fn net(&self) -> &ReinboT {
+        &self.shared.net
+    }
+
+    pub fn local_addr(&self) -> SocketAddr {
+        self.listener.local_addr().expect("bound")
+    }
+
+    /// Serves until `stop` is set; then stops accepting and returns.
+    pub fn run(self, stop: Arc<AtomicBool>) -> Result<(), ServeError> {
+        self.listener
+            .set_nonblocking(true)
+            .map_err(|e| ServeError::Io(e.to_string()))?;
+        let mut next_id = 0u64;
+        while !stop.load(Ordering::SeqCst) {
+            match self.listener.accept() {
+                Ok((stream, peer)) => {
+                    let shared = self.shared.clone();
+                    next_id += 1;
+                    let id = next_id;
+                    std::thread::spawn(move || {
+                        let _ = stream.set_nonblocking(false);
+                        if let Err(e) = handle(stream, &shared) {
+                            tracing::debug!("client {id} ({peer}): {e}");
+                        }
+                    });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                Err(e) => tracing::warn!("accept: {e}"),
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Answers `GET /healthz` without a websocket upgrade; true when it did.
+fn health_check(stream: &mut TcpStream) -> std::io::Result<bool> {
+    let mut head = [0u8; 32];
+    let n = stream.peek(&mut head)?;
+    if !head[..n].starts_with(b"GET /healthz") {
+        return Ok(false);
+    }
+    let mut buf = [0u8; 4096];
+    let _ = stream.read(&mut buf)?;
+    stream.write_all(b"HTTP/1.1 200 OK\r\nContent-Type: text/plain\r\nContent-Length: 3\r\nConnection: close\r\n\r\nOK\n")?;
+    Ok(true)
+}
+
+fn fail(ws: &mut WebSocket<TcpStream>, message: String) {
+    let _ = ws.send(Message::Text(message.into()));
+    let _ = ws.close(Some(CloseFrame {
+        code: CloseCode::Error,
+        reason: "Internal server error".into(),
+    }));
+    let _ = ws.flush();
+}
+
+fn handle(mut stream: TcpStream, shared: &Shared) -> Result<(), String> {
+    if health_check(&mut stream).map_err(|e| e.to_string())? {
+        return Ok(());
+    }
+    let api_key = shared.cfg.api_key.clone();
+    let check = move |req: &Request, resp: Response| -> Result<Response, ErrorResponse> {
+        if let Some(key) = &api_key {
+            let ok = req
+                .headers()
+                .get("authorization")
+                .and_then(|v| v.to_str().ok())
+                .is_some_and(|v| v == format!("Api-Key {key}"));
+            if !ok {
+                let mut e = ErrorResponse::new(Some("missing or wrong API key".into()));
+                *e.status_mut() = tungstenite::http::StatusCode::UNAUTHORIZED;
+                return Err(e);
+            }
+        }
+        Ok(resp)
+    };
+    let config = WebSocketConfig::default()
+        .max_message_size(Some(shared.cfg.max_message_bytes))
+        .max_frame_size(Some(shared.cfg.max_message_bytes));
+    let mut ws = tungstenite::accept_hdr_with_config(stream, check, Some(config))
+        .map_err(|e| e.to_string())?;
+    ws.send(Message::Binary(shared.metadata.clone().into()))
+        .map_err(|e| e.to_string())?;
+    let mut policy = NetworkPolicy::new(
+        shared.net.clone(),
+        shared.processor.clone(),
+        1,
+        ChunkExecution::First,
+        Device::flex(),
+    );
+    let mut prompt: Option<String> = None;
+    loop {
+        match ws.read() {
+            Ok(Message::Binary(bytes)) => match respond(&bytes, shared, &mut policy, &mut prompt) {
+                Ok(reply) => ws
+                    .send(Message::Binary(reply.into()))
+                    .map_err(|e| e.to_string())?,
+                Err(e) => {
+                    fail(&mut ws, e.clone());
+                    return Err(e);
+                }
+            },
+            Ok(Message::Text(_)) => {
+                let e = "expected a binary msgpack message, got text".to_string();
+                fail(&mut ws, e.clone());
+                return Err(e);
+            }
+            Ok(Message::Close(_)) => return Ok(()),
+            Ok(_) => {}
+            Err(tungstenite::Error::Capacity(c)) => {
+                let e = format!(
+                    "message refused: {c} (the limit is {} bytes)",
+                    shared.cfg.max_message_bytes
+                );
+                fail(&mut ws, e.clone());
+                return Err(e);
+            }
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+}
+
+/// One request → the reply bytes, or an error message for the client.
+fn respond(
+    bytes: &[u8],
+    shared: &Shared,
+    policy: &mut NetworkPolicy,
+    prompt: &mut Option<String>,
+) -> Result<Vec<u8>, String> {
+    let start = Instant::now();
+    let obs = unpack(bytes)?;
+    if !matches!(obs, Value::Map(_)) {
+        return Err("the request must be a msgpack map of observations".into());
+    }
+    let keys = &shared.keys;
+    let cfg = shared.net.config();
+    let mut images = Vec::new();
+    for (c, key) in keys.cameras.iter().enumerate() {
+        let v = field(&obs, key)
+            .ok_or_else(|| format!("missing key `{key}` (camera {})", cfg.cameras[c].key))?;
+        let a = decode_array(v, key)?;
+        let [h, w] = cfg.cameras[c].size;
+        let hwc = a.shape == [h, w, 3];
+        let chw = a.shape == [3, h, w];
+        if !hwc && !chw {
+            return Err(format!(
+                "`{key}` has shape {:?}; the model expects [{h}, {w}, 3] (or [3, {h}, {w}])",
+                a.shape
+            ));
+        }
+        let scale = if a.dtype.ends_with("u1") { 1.0 } else { 255.0 };
+        let mut data = vec![0u8; h * w * 3];
+        for y in 0..h {
+            for x in 0..w {
+                for ch in 0..3 {
+                    let v = if hwc {
+                        a.values[(y * w + x) * 3 + ch]
+                    } else {
+                        a.values[(ch * h + y) * w + x]
+                    };
+                    data[(y * w + x) * 3 + ch] = (v * scale).round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+        images.push(Image {
+            width: w as u32,
+            height: h as u32,
+            data,
+        });
+    }
+    let state = decode_array(
+        field(&obs, &keys.state).ok_or_else(|| format!("missing key `{}`", keys.state))?,
+        &keys.state,
+    )?;
+    if state.values.iter().any(|v| !v.is_finite()) {
+        return Err(format!("`{}` holds a non-finite value", keys.state));
+    }
+    let text = match field(&obs, &keys.prompt) {
+        Some(Value::String(s)) => s.as_str().unwrap_or("").to_string(),
+        Some(_) => return Err(format!("`{}` must be a string", keys.prompt)),
+        None => String::new(),
+    };
+    let reset = matches!(field(&obs, "reset"), Some(Value::Boolean(true)));
+    if reset || prompt.as_deref() != Some(text.as_str()) {
+        policy.reset_slot(0, &text);
+        *prompt = Some(text);
+    }
+    let refs: Vec<&Image> = images.iter().collect();
+    policy
+        .observe(&[0], &[refs], &[&state.values])
+        .map_err(|e| e.to_string())?;
+    let chunk = policy.plan(&[0]).map_err(|e| e.to_string())?.remove(0);
+    let dim = shared.processor.action_dim;
+    let flat: Vec<f32> = chunk
+        .iter()
+        .flat_map(|a| a[..dim].iter().copied())
+        .collect();
+    let infer_ms = start.elapsed().as_secs_f64() * 1e3;
+    let reply = Value::Map(vec![
+        ("actions".into(), encode_f32(&flat, &[chunk.len(), dim])),
+        (
+            "policy_timing".into(),
+            Value::Map(vec![("infer_ms".into(), infer_ms.into())]),
+        ),
+        (
+            "server_timing".into(),
+            Value::Map(vec![("infer_ms".into(), infer_ms.into())]),
+        ),
+    ]);
+    Ok(pack(&reply))
+}

@@ -1,0 +1,110 @@
+//! `reinbot serve` with the real openpi client from PyPI (`openpi-client`, installed into
+//! target/openpi-venv on first use), then a clean stop on SIGINT.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use burn::prelude::*;
+use reinbot_model::{ModelConfig, checkpoint};
+use reinbot_train::Processor;
+
+fn openpi_python() -> PathBuf {
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/openpi-venv");
+    let python = venv.join("bin/python");
+    if !python.exists() {
+        let ok = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .expect("python3")
+            .success();
+        assert!(ok, "python3 -m venv failed");
+        // openpi-client 0.1.2 imports typing_extensions without declaring it.
+        let ok = Command::new(venv.join("bin/pip"))
+            .args([
+                "install",
+                "--quiet",
+                "openpi-client==0.1.2",
+                "typing_extensions",
+            ])
+            .status()
+            .expect("pip")
+            .success();
+        assert!(ok, "pip install openpi-client failed");
+    }
+    python
+}
+
+fn tiny_checkpoint(dir: &Path) {
+    let model = ModelConfig::preset("tiny").unwrap();
+    let device = Device::flex();
+    let net = model.init(&device).unwrap();
+    let processor = Processor {
+        state_arm: (0..6).collect(),
+        state_gripper: 11,
+        action_arm: (0..4).collect(),
+        action_gripper: 4,
+        action_dim: 5,
+        state_mean: vec![0.0; 6],
+        state_std: vec![1.0; 6],
+        action_mean: vec![0.0; 4],
+        action_std: vec![0.01; 4],
+        rtg_scale: 1.0,
+        reward_mode: "dense_full".into(),
+        components: [true; 4],
+        cameras: model
+            .cameras
+            .iter()
+            .map(|c| (c.key.clone(), c.size))
+            .collect(),
+        variant: "reinbot".into(),
+    };
+    checkpoint::save(&net, &serde_json::to_value(&processor).unwrap(), &[], dir).unwrap();
+}
+
+#[test]
+fn the_real_openpi_client_gets_actions_and_sigint_stops_the_server() {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("model");
+    tiny_checkpoint(&model);
+    let mut server = Command::new(env!("CARGO_BIN_EXE_reinbot"))
+        .args(["serve", "--checkpoint"])
+        .arg(&model)
+        .args(["--host", "127.0.0.1", "--port", "0"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(server.stderr.take().unwrap()).lines();
+    let banner = lines.next().unwrap().unwrap();
+    let port = banner
+        .split("ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .expect(&banner)
+        .to_string();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../clients/openpi_check.py");
+    let out = Command::new(openpi_python())
+        .arg(script)
+        .args(["--port", &port, "--requests", "3"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["shapes"], serde_json::json!([[3, 5], [3, 5], [3, 5]]));
+    assert_eq!(v["metadata"]["policy"], "reinbot");
+    // SIGINT: the server stops accepting and exits cleanly.
+    let ok = Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    let status = server.wait().unwrap();
+    assert!(status.success(), "exit status {status}");
+    assert!(lines.any(|l| l.is_ok_and(|l| l.contains("stopped"))));
+}
