@@ -112,6 +112,8 @@ pub struct NetworkPolicy {
     device: Device,
     slots: Vec<Option<Slot>>,
     rtg: Vec<f32>,
+    /// Pretrained text features per instruction (models with a pretrained text encoder).
+    text: std::collections::HashMap<String, Vec<f32>>,
 }
 
 fn image_tensor(img: &Image, size: [usize; 2], device: &Device) -> Result<Tensor<3>, EvalError> {
@@ -151,7 +153,36 @@ impl NetworkPolicy {
             device,
             slots: (0..slots).map(|_| None).collect(),
             rtg: Vec::new(),
+            text: Default::default(),
         }
+    }
+
+    fn language(
+        &mut self,
+        instructions: &[&str],
+    ) -> Result<reinbot_model::text::LanguageInput, EvalError> {
+        let cfg = &self.net.config().text;
+        if cfg.encoder == reinbot_model::config::TextEncoderKind::Learned {
+            return Ok(words_batch(instructions, cfg, &self.device));
+        }
+        let missing: Vec<String> = instructions
+            .iter()
+            .filter(|s| !self.text.contains_key(**s))
+            .map(|s| s.to_string())
+            .collect();
+        if !missing.is_empty() {
+            let f = reinbot_train::run::pretrained_text_features(&missing, cfg.feature_dim)
+                .map_err(|e| EvalError::Policy(e.to_string()))?;
+            self.text.extend(f);
+        }
+        let dim = cfg.feature_dim;
+        let v: Vec<f32> = instructions
+            .iter()
+            .flat_map(|s| self.text[*s].iter().copied())
+            .collect();
+        Ok(reinbot_model::text::LanguageInput::Features(
+            Tensor::from_data(TensorData::new(v, [instructions.len(), dim]), &self.device),
+        ))
     }
 
     /// Appends each slot's newest observation to its window: the frames of every camera
@@ -267,11 +298,13 @@ impl NetworkPolicy {
                 }
                 frames[c].extend(deque.iter().cloned());
             }
-            instructions.push(slot.instruction.as_str());
+            instructions.push(slot.instruction.clone());
         }
+        let refs: Vec<&str> = instructions.iter().map(String::as_str).collect();
+        let language = self.language(&refs)?;
         let d = &self.device;
         let obs = Observations {
-            language: words_batch(&instructions, &cfg.text, d),
+            language,
             state_arm: Tensor::<1>::from_data(
                 TensorData::new(state_arm, [b * t * cfg.embodiment.state_arm_dim]),
                 d,

@@ -43,26 +43,7 @@ fn a_random_network_scores_about_zero() {
     let device = Device::flex();
     device.seed(4);
     let net = model.init(&device).unwrap();
-    let processor = Processor {
-        state_arm: (0..6).collect(),
-        state_gripper: 11,
-        action_arm: (0..4).collect(),
-        action_gripper: 4,
-        action_dim: 5,
-        state_mean: vec![0.0; 6],
-        state_std: vec![0.1; 6],
-        action_mean: vec![0.0; 4],
-        action_std: vec![0.005, 0.005, 0.005, 0.04],
-        rtg_scale: 1.0,
-        reward_mode: "dense_full".into(),
-        components: [true; 4],
-        cameras: model
-            .cameras
-            .iter()
-            .map(|c| (c.key.clone(), c.size))
-            .collect(),
-        variant: "reinbot".into(),
-    };
+    let processor = Processor::identity(&model);
     let cfg = EvalConfig {
         chains: 4,
         envs: 4,

@@ -28,30 +28,6 @@ pub struct LatencyBench {
     pub p50_over_in_process: f64,
 }
 
-fn identity_processor(model: &ModelConfig) -> Processor {
-    let a = model.embodiment.action_arm_dim;
-    Processor {
-        state_arm: (0..model.embodiment.state_arm_dim).collect(),
-        state_gripper: 11,
-        action_arm: (0..a).collect(),
-        action_gripper: a,
-        action_dim: a + 1,
-        state_mean: vec![0.0; model.embodiment.state_arm_dim],
-        state_std: vec![1.0; model.embodiment.state_arm_dim],
-        action_mean: vec![0.0; a],
-        action_std: vec![1.0; a],
-        rtg_scale: 1.0,
-        reward_mode: "dense_full".into(),
-        components: [true; 4],
-        cameras: model
-            .cameras
-            .iter()
-            .map(|c| (c.key.clone(), c.size))
-            .collect(),
-        variant: "reinbot".into(),
-    }
-}
-
 fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v[((v.len() - 1) as f64 * q).round() as usize]
@@ -66,7 +42,7 @@ pub fn bench_latency(
     let model = ModelConfig::named(preset)?;
     let device = Device::flex();
     let net = model.init(&device)?;
-    let processor = identity_processor(&model);
+    let processor = Processor::identity(&model);
     let keys = crate::default_keys(&model);
     let request = {
         let mut m: Vec<(Value, Value)> = model

@@ -131,6 +131,36 @@ impl Processor {
         })
     }
 
+    /// A processor that leaves values as they are (zero mean, unit scale), for the built-in
+    /// simulator's layout (state: arm = the first `state_arm_dim` values, gripper at index 11;
+    /// action: arm first, gripper last). Benchmarks and tests of untrained networks use it.
+    pub fn identity(model: &ModelConfig) -> Self {
+        let (s, a) = (
+            model.embodiment.state_arm_dim,
+            model.embodiment.action_arm_dim,
+        );
+        Self {
+            state_arm: (0..s).collect(),
+            state_gripper: 11,
+            action_arm: (0..a).collect(),
+            action_gripper: a,
+            action_dim: a + 1,
+            state_mean: vec![0.0; s],
+            state_std: vec![1.0; s],
+            action_mean: vec![0.0; a],
+            action_std: vec![1.0; a],
+            rtg_scale: 1.0,
+            reward_mode: "dense_full".into(),
+            components: [true; 4],
+            cameras: model
+                .cameras
+                .iter()
+                .map(|c| (c.key.clone(), c.size))
+                .collect(),
+            variant: "reinbot".into(),
+        }
+    }
+
     /// A raw state row → (normalised arm part, gripper open 0/1).
     pub fn state(&self, raw: &[f32]) -> (Vec<f32>, i64) {
         let arm = self

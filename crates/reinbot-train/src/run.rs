@@ -209,13 +209,18 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary, Train
     // Frozen ViT: features per (camera, episode, frame), computed once.
     let cache_features = model_cfg.vision.frozen && cfg.data.feature_cache;
     let feature_cache: Mutex<HashMap<(usize, usize, usize), Vec<f32>>> = Mutex::new(HashMap::new());
-    let text_features: Option<HashMap<String, Vec<f32>>> = None;
-    if model_cfg.text.encoder == reinbot_model::config::TextEncoderKind::Pretrained {
-        return Err(TrainError::Config {
-            path: "model.text.encoder".into(),
-            message: "training with a pretrained text encoder needs its features; use `learned` (the default for tiny/small)".into(),
-        });
-    }
+    // A pretrained text encoder: its features for every distinct instruction, once.
+    let text_features: Option<HashMap<String, Vec<f32>>> =
+        if model_cfg.text.encoder == reinbot_model::config::TextEncoderKind::Pretrained {
+            let mut instructions: Vec<String> = data.loader.dataset().tasks().to_vec();
+            instructions.push(String::new());
+            Some(pretrained_text_features(
+                &instructions,
+                model_cfg.text.feature_dim,
+            )?)
+        } else {
+            None
+        };
 
     let bar = if opts.progress {
         ProgressBar::new(total as u64)
@@ -391,6 +396,43 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary, Train
         last_val_loss: last_val,
         seconds,
     })
+}
+
+/// MiniLM sentence features (from `target/pretrained/all-MiniLM-L6-v2` or
+/// `$REINBOT_MINILM_DIR`; `reinbot model fetch-minilm` puts them there) for `instructions`.
+pub fn pretrained_text_features(
+    instructions: &[String],
+    dim: usize,
+) -> Result<HashMap<String, Vec<f32>>, TrainError> {
+    let dir = reinbot_model::minilm::default_dir(Path::new("."));
+    if dim != 384 {
+        return Err(TrainError::Config {
+            path: "model.text.feature_dim".into(),
+            message: format!(
+                "{dim}, but the built-in pretrained text encoder (all-MiniLM-L6-v2) gives 384"
+            ),
+        });
+    }
+    if !dir.join("model.safetensors").exists() {
+        return Err(TrainError::Data(format!(
+            "model.text.encoder = \"pretrained\" needs MiniLM in {}; run `reinbot model fetch-minilm`",
+            dir.display()
+        )));
+    }
+    let m = reinbot_model::minilm::MiniLm::load(&dir, &Device::flex())?;
+    let mut out = HashMap::new();
+    for chunk in instructions.chunks(32) {
+        let refs: Vec<&str> = chunk.iter().map(String::as_str).collect();
+        let e: Vec<f32> = m
+            .embed(&refs)
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| TrainError::Data(format!("{e:?}")))?;
+        for (i, s) in chunk.iter().enumerate() {
+            out.insert(s.clone(), e[i * 384..(i + 1) * 384].to_vec());
+        }
+    }
+    Ok(out)
 }
 
 /// Cached ViT features for the frames `ids` of camera `c` ([n, 1 + patches, width]; zeros

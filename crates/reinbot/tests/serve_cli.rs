@@ -40,26 +40,7 @@ fn tiny_checkpoint(dir: &Path) {
     let model = ModelConfig::preset("tiny").unwrap();
     let device = Device::flex();
     let net = model.init(&device).unwrap();
-    let processor = Processor {
-        state_arm: (0..6).collect(),
-        state_gripper: 11,
-        action_arm: (0..4).collect(),
-        action_gripper: 4,
-        action_dim: 5,
-        state_mean: vec![0.0; 6],
-        state_std: vec![1.0; 6],
-        action_mean: vec![0.0; 4],
-        action_std: vec![0.01; 4],
-        rtg_scale: 1.0,
-        reward_mode: "dense_full".into(),
-        components: [true; 4],
-        cameras: model
-            .cameras
-            .iter()
-            .map(|c| (c.key.clone(), c.size))
-            .collect(),
-        variant: "reinbot".into(),
-    };
+    let processor = Processor::identity(&model);
     checkpoint::save(&net, &serde_json::to_value(&processor).unwrap(), &[], dir).unwrap();
 }
 
