@@ -20,13 +20,16 @@ pub struct TrainArgs {
     /// Model preset when no config is given: tiny, small, paper.
     #[arg(long, default_value = "small")]
     preset: String,
+    /// reinbot (RTG branch), gr1 (without it) or rwr (return-weighted GR-1) [default: reinbot].
     #[arg(long, value_parser = ["reinbot", "gr1", "rwr"])]
     variant: Option<String>,
+    /// pretrain (all episodes) or finetune (language-annotated episodes only) [default: pretrain].
     #[arg(long, value_parser = ["pretrain", "finetune"])]
     stage: Option<String>,
     /// Start from this run or model directory (fine-tuning).
     #[arg(long)]
     init_from: Option<PathBuf>,
+    /// Which return the RTG head learns (and RWR weights by) [default: dense_full].
     #[arg(long, value_parser = ["sparse", "subgoal_sparse", "dense_single", "dense_full"])]
     reward_mode: Option<String>,
     /// Drop reward component i (1..4) from the RTG ("w/o r_i"); repeatable.
@@ -38,16 +41,22 @@ pub struct TrainArgs {
     /// λ, the weight of the RTG loss.
     #[arg(long)]
     rtg_weight: Option<f64>,
+    /// Seed of every random choice (init, order, augmentation, noise).
     #[arg(long)]
     seed: Option<u64>,
+    /// Stop after this many optimiser steps (overrides --epochs).
     #[arg(long)]
     steps: Option<usize>,
+    /// Passes over the training windows.
     #[arg(long)]
     epochs: Option<f64>,
+    /// Windows per step.
     #[arg(long)]
     batch: Option<usize>,
+    /// Peak learning rate (after warm-up, before the cosine decay).
     #[arg(long)]
     lr: Option<f64>,
+    /// Write a checkpoint every N steps (the last few are kept).
     #[arg(long)]
     checkpoint_every: Option<usize>,
     /// Continue the run in --out from its latest checkpoint.
