@@ -34,6 +34,24 @@ impl ReinboT {
     }
 }
 
+impl ReinboT {
+    /// The same frames as ViT features (detached): what a cache of a frozen ViT holds.
+    pub fn precompute_features(&self, frames: &FrameInput, camera: usize) -> FrameInput {
+        match frames {
+            FrameInput::Images(img) => {
+                let [b, t, ch, h, w] = img.dims();
+                let feat = self
+                    .vision
+                    .features(img.clone().reshape([b * t, ch, h, w]), camera)
+                    .detach();
+                let [_, n, width] = feat.dims();
+                FrameInput::Features(feat.reshape([b, t, n, width]))
+            }
+            features => features.clone(),
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct TrainBatch {
     pub language: LanguageInput,

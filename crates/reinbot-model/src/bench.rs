@@ -56,18 +56,7 @@ pub fn bench_model(
             .frames
             .iter()
             .enumerate()
-            .map(|(c, f)| match f {
-                FrameInput::Images(img) => {
-                    let [b, t, ch, h, w] = img.dims();
-                    let feat = net
-                        .vision
-                        .features(img.clone().reshape([b * t, ch, h, w]), c)
-                        .detach();
-                    let [_, n, width] = feat.dims();
-                    FrameInput::Features(feat.reshape([b, t, n, width]))
-                }
-                other => other.clone(),
-            })
+            .map(|(c, f)| net.precompute_features(f, c))
             .collect();
     }
     let mut opt = AdamWConfig::new().with_epsilon(1e-8).init();

@@ -214,6 +214,23 @@ impl ReinboT {
         }
     }
 
+    /// The part training and acting share: tokens as `layout` lays them out, the backbone, the
+    /// RTG decoder on [RTG], and the action decoder's condition at every step.
+    fn backbone_and_rtg(
+        &self,
+        obs: &Observations,
+        layout: &TokenLayout,
+    ) -> Result<(Tensor<4>, Option<RtgPrediction>, Tensor<3>), ModelError> {
+        let x = self.tokens(obs, layout)?;
+        let out = self.backbone.forward(x, layout, Some(obs.valid.clone()));
+        let rtg = self
+            .rtg_decoder
+            .as_ref()
+            .map(|d| d.forward(Self::slot(&out, layout, Slot::RtgQuery), obs.valid.clone()));
+        let condition = Self::condition(Self::slot(&out, layout, Slot::ActionQuery), rtg.as_ref());
+        Ok((out, rtg, condition))
+    }
+
     /// The training forward pass: every head at every step. `chunks` are the true action chunks
     /// for all steps, flattened `[b·t, k, …]`, read by the CVAE encoder.
     pub fn forward(
@@ -222,14 +239,8 @@ impl ReinboT {
         chunks: &ActionChunk,
     ) -> Result<TrainOutput, ModelError> {
         let layout = self.config.layout();
-        let x = self.tokens(obs, &layout)?;
-        let out = self.backbone.forward(x, &layout, Some(obs.valid.clone()));
+        let (out, rtg, condition) = self.backbone_and_rtg(obs, &layout)?;
         let [b, t, _, h] = out.dims();
-        let rtg = self
-            .rtg_decoder
-            .as_ref()
-            .map(|d| d.forward(Self::slot(&out, &layout, Slot::RtgQuery), obs.valid.clone()));
-        let condition = Self::condition(Self::slot(&out, &layout, Slot::ActionQuery), rtg.as_ref());
         let width = condition.dims()[2];
         let actions = self
             .action_decoder
@@ -260,14 +271,8 @@ impl ReinboT {
     /// without the CVAE encoder (z = 0) and without any return as input.
     pub fn act(&self, obs: &Observations) -> Result<Act, ModelError> {
         let layout = self.config.layout().without_image_queries();
-        let x = self.tokens(obs, &layout)?;
-        let out = self.backbone.forward(x, &layout, Some(obs.valid.clone()));
+        let (out, rtg, condition) = self.backbone_and_rtg(obs, &layout)?;
         let [b, t, _, _] = out.dims();
-        let rtg = self
-            .rtg_decoder
-            .as_ref()
-            .map(|d| d.forward(Self::slot(&out, &layout, Slot::RtgQuery), obs.valid.clone()));
-        let condition = Self::condition(Self::slot(&out, &layout, Slot::ActionQuery), rtg.as_ref());
         let width = condition.dims()[2];
         let newest = condition
             .slice([0..b, t - 1..t, 0..width])

@@ -8,7 +8,7 @@ use burn::tensor::Distribution;
 use reinbot_model::cvae::ActionChunk;
 use reinbot_model::model::Observations;
 use reinbot_model::text::{LanguageInput, hash_words, words_batch};
-use reinbot_model::{FrameInput, ModelConfig, synthetic_batch};
+use reinbot_model::{ModelConfig, synthetic_batch};
 
 fn tiny() -> ModelConfig {
     ModelConfig::preset("tiny").unwrap()
@@ -218,17 +218,7 @@ fn a_frozen_vit_gets_no_gradient_and_cached_features_give_the_same_loss() {
         .frames
         .iter()
         .enumerate()
-        .map(|(c, f)| match f {
-            FrameInput::Images(img) => {
-                let [b, t, ch, h, w] = img.dims();
-                let feat = net
-                    .vision
-                    .features(img.clone().reshape([b * t, ch, h, w]), c);
-                let [_, n, width] = feat.dims();
-                FrameInput::Features(feat.reshape([b, t, n, width]).detach())
-            }
-            other => other.clone(),
-        })
+        .map(|(c, f)| net.precompute_features(f, c))
         .collect();
     let (a, _) = net.loss(&batch).unwrap();
     let (b, _) = net.loss(&cached).unwrap();

@@ -196,7 +196,8 @@ impl Panel {
     }
 }
 
-fn limits(values: impl Iterator<Item = f64>) -> (f64, f64) {
+/// Axis limits around the finite values, padded by 6%.
+pub fn limits(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);

@@ -3,28 +3,13 @@
 
 use std::path::Path;
 
-use reinbot_reward::plot::{Canvas, Panel};
+use reinbot_reward::plot::{Canvas, Panel, limits};
 use reinbot_sim::render::Image;
 
 use crate::TrainError;
 
 const TRAIN: [u8; 3] = [31, 119, 180];
 const VAL: [u8; 3] = [214, 39, 40];
-
-fn limits(values: &[f64]) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.iter().filter(|v| v.is_finite()) {
-        lo = lo.min(*v);
-        hi = hi.max(*v);
-    }
-    if !lo.is_finite() {
-        return (0.0, 1.0);
-    }
-    if hi - lo < 1e-9 {
-        return (lo - 0.5, hi + 0.5);
-    }
-    (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-}
 
 fn smooth(v: &[f64], k: usize) -> Vec<f64> {
     (0..v.len())
@@ -88,7 +73,7 @@ pub fn loss_figure(metrics: &Path, title: &str) -> Result<Image, TrainError> {
             x1: w as f32 - 20.0,
             y1: y0 + ph,
             xlim: (0.0, xmax),
-            ylim: limits(&all),
+            ylim: limits(all.iter().copied()),
         };
         let label = if term == "total" {
             "total loss (blue: train, red: validation)".to_string()

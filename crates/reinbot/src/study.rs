@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use reinbot_data::collect::{Recipe, collect};
+use reinbot_data::collect::collect;
 use reinbot_eval::{EvalConfig, EvalResults, NetworkPolicy, evaluate, table};
 use reinbot_reward::reward::RewardConfig;
 use reinbot_sim::config::SimConfig;
@@ -178,13 +178,6 @@ fn slug(s: &str) -> String {
         .join("-")
 }
 
-fn load_recipe(name: &str) -> Result<Recipe> {
-    match Recipe::builtin(name) {
-        Some(r) => Ok(r),
-        None => Ok(Recipe::from_toml(Path::new(name))?),
-    }
-}
-
 /// Collects and rewards the study's dataset unless it is already there.
 pub fn dataset(args: &StudyArgs, out: &Path) -> Result<PathBuf> {
     let data = out.join("data");
@@ -193,7 +186,7 @@ pub fn dataset(args: &StudyArgs, out: &Path) -> Result<PathBuf> {
         eprintln!("using the dataset in {}", data.display());
         return Ok(data);
     }
-    let mut recipe = load_recipe(&args.recipe)?;
+    let mut recipe = crate::data_cmd::load_recipe(&args.recipe)?;
     recipe.seed = args.seed;
     let bar = ProgressBar::new(1);
     bar.set_style(
