@@ -101,6 +101,16 @@ impl Recipe {
                 play_chains: 10,
                 ..base
             }),
+            // The articulated-object tasks only (chains of five from them exist); a small mix for
+            // studies that must fit CPU hours. recipes/articulated.toml is this recipe written out.
+            "articulated" => Some(Recipe {
+                tasks: reinbot_sim::tasks::ARTICULATED.map(String::from).to_vec(),
+                expert_per_task: 10,
+                sloppiness: 0.2,
+                noisy_per_task: 4,
+                play_chains: 20,
+                ..base
+            }),
             "paper" => Some(Recipe {
                 expert_per_task: 50,
                 noisy_per_task: 10,
@@ -111,7 +121,7 @@ impl Recipe {
         }
     }
 
-    pub const BUILTIN: [&'static str; 3] = ["tiny", "demo", "paper"];
+    pub const BUILTIN: [&'static str; 4] = ["tiny", "demo", "articulated", "paper"];
 
     pub fn from_toml(path: &Path) -> Result<Recipe, DataError> {
         let text = std::fs::read_to_string(path).map_err(crate::io_error(path))?;

@@ -173,3 +173,16 @@ fn windows_pad_history_and_chunks_with_masks_and_respect_the_memory_budget() {
         assert!(!ft.window(i).unwrap().episode.instruction.is_empty());
     }
 }
+
+#[test]
+fn the_articulated_recipe_file_is_the_builtin_written_out() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes/articulated.toml");
+    let file = Recipe::from_toml(&path).unwrap();
+    assert_eq!(file, Recipe::builtin("articulated").unwrap());
+    // Its tasks make CALVIN chains of five (eight categories).
+    let tasks = file.task_list().unwrap();
+    let categories: std::collections::BTreeSet<String> =
+        tasks.iter().map(|t| t.category()).collect();
+    assert_eq!(categories.len(), 8);
+}

@@ -35,6 +35,16 @@ pub struct EvalConfig {
     pub gifs: usize,
     pub gif_dir: Option<PathBuf>,
     pub progress: bool,
+    /// Draw chains from these tasks only (empty: all 27), e.g. the tasks a dataset covers.
+    #[serde(default)]
+    pub tasks: Vec<String>,
+    /// Tasks per chain: 5 in the CALVIN protocol; 1 measures single-task success.
+    #[serde(default = "calvin_chain_len")]
+    pub chain_len: usize,
+}
+
+fn calvin_chain_len() -> usize {
+    5
 }
 
 impl Default for EvalConfig {
@@ -48,6 +58,8 @@ impl Default for EvalConfig {
             gifs: 0,
             gif_dir: None,
             progress: false,
+            tasks: Vec::new(),
+            chain_len: 5,
         }
     }
 }
@@ -58,6 +70,9 @@ pub struct EvalResults {
     pub suite: String,
     pub seed: u64,
     pub chains: usize,
+    /// The tasks chains were drawn from (empty: all).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tasks: Vec<String>,
     pub avg_seq_len: f64,
     /// Success rate of 1..5 chained instructions.
     pub chain_sr: Vec<f64>,
@@ -117,7 +132,13 @@ pub fn evaluate(
         ..sim.clone()
     };
     let heldout = cfg.suite == "unseen_instructions";
-    let sampler = ChainSampler::new(cfg.seed, sim.variation.distractors as usize);
+    let sampler = ChainSampler::with_tasks(
+        cfg.seed,
+        sim.variation.distractors as usize,
+        &cfg.tasks,
+        cfg.chain_len,
+    )
+    .map_err(|e| EvalError::Config(format!("evaluation tasks: {e}")))?;
     let n_envs = cfg.envs.clamp(1, cfg.chains.max(1));
     let mut envs: Vec<Env> = (0..n_envs)
         .map(|_| Env::new(sim.clone()))
@@ -268,6 +289,7 @@ pub fn evaluate(
         suite: cfg.suite.clone(),
         seed: cfg.seed,
         chains: report.chains,
+        tasks: cfg.tasks.clone(),
         avg_seq_len: report.avg_seq_len,
         chain_sr: report.chain_sr,
         avg_seq_len_interval: bootstrap_interval(&lengths, cfg.seed),

@@ -363,7 +363,7 @@ impl NetworkPolicy {
 
 impl Policy for NetworkPolicy {
     fn needs_images(&self) -> bool {
-        true
+        !self.net.config().cameras.is_empty()
     }
 
     fn begin(&mut self, slot: usize, _: Task, instruction: &str, _: &Env, _: u64) {

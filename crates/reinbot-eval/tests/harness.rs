@@ -60,3 +60,43 @@ fn a_random_network_scores_about_zero() {
     // It did act: one RTG prediction per step of every environment.
     assert_eq!(r.predicted_rtg.len() as u64, r.env_steps);
 }
+
+#[test]
+fn chains_can_be_drawn_from_a_task_subset_and_shortened() {
+    let cfg = EvalConfig {
+        chains: 6,
+        envs: 6,
+        seed: 2,
+        tasks: vec!["turn_on_led".into(), "turn_off_led".into()],
+        chain_len: 1,
+        ..Default::default()
+    };
+    let r = evaluate(
+        &mut ExpertPolicy::new(6),
+        "expert",
+        &SimConfig::default(),
+        &cfg,
+    )
+    .unwrap();
+    assert!(
+        r.per_task.keys().all(|t| cfg.tasks.contains(t)),
+        "{:?}",
+        r.per_task
+    );
+    assert_eq!(r.per_task.values().map(|v| v.0).sum::<usize>(), 6);
+    assert_eq!(r.tasks, cfg.tasks);
+    // Two task categories cannot make CALVIN's chains of five: a clear error.
+    let five = EvalConfig {
+        chain_len: 5,
+        ..cfg.clone()
+    };
+    let err = evaluate(
+        &mut ExpertPolicy::new(6),
+        "expert",
+        &SimConfig::default(),
+        &five,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("turn_on_led"), "{err}");
+}

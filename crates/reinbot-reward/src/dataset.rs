@@ -70,12 +70,7 @@ pub fn rewards_of(
         file: file.into(),
         what: format!("an `{ACTION}` column"),
     })?;
-    if ep.images.is_empty() {
-        return Err(RewardError::Missing {
-            file: file.into(),
-            what: "camera images (observation.images.*)".into(),
-        });
-    }
+    // A state-only dataset (e.g. Meta-World without rendering) keeps r1's proprio term alone.
     let (states, actions) = (rows(state), rows(action));
     let cameras: Vec<&[reinbot_sim::Image]> = ep.images.values().map(|v| v.as_slice()).collect();
     let traj = Trajectory {
@@ -158,6 +153,11 @@ pub fn attach(ep: &mut Episode, r: &EpisodeRewards, cfg: &RewardConfig) {
     );
 }
 
+/// The reward config a dataset's rewards were computed with, when it has rewards.
+pub fn recorded(root: &Path) -> Option<RewardConfig> {
+    serde_json::from_value(recorded_config(root)?.get("config")?.clone()).ok()
+}
+
 fn recorded_config(root: &Path) -> Option<serde_json::Value> {
     let text = std::fs::read_to_string(root.join("meta").join(CONFIG_FILE)).ok()?;
     serde_json::from_str(&text).ok()
@@ -215,6 +215,12 @@ pub fn reward_dataset(
             fps: ds.fps(),
             robot_type,
             overwrite: true,
+            feature_names: ds
+                .features()
+                .iter()
+                .filter(|(_, f)| !f.names.is_null())
+                .map(|(k, f)| (k.clone(), f.names.clone()))
+                .collect(),
             ..Default::default()
         },
     )?;

@@ -118,37 +118,66 @@ fn the_reward_pass_adds_columns_once_and_returns_order_expert_noisy_failed() {
 }
 
 #[test]
-fn a_dataset_without_images_or_proprio_is_refused_and_left_as_it_was() {
+fn a_state_only_dataset_gets_proprio_rewards_and_one_without_proprio_is_refused_intact() {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("ds");
-    let mut w = reinbot_data::DatasetWriter::create(&root, Default::default()).unwrap();
+    let names = serde_json::json!(["hand_x", "hand_y", "hand_z", "gripper_open"]);
+    let opts = reinbot_data::lerobot::WriterOptions {
+        feature_names: [("action".to_string(), names.clone())].into(),
+        ..Default::default()
+    };
+    let mut w = reinbot_data::DatasetWriter::create(&root, opts).unwrap();
     let mut ep = reinbot_data::Episode::new("x", Default::default());
+    ep.meta.success = true;
+    // The arm moves for 10 steps, stops for 10 (a sub-goal), moves again.
+    let states: Vec<f32> = (0..30)
+        .flat_map(|t| {
+            let x = match t {
+                0..10 => t as f32 * 0.1,
+                10..20 => 1.0,
+                _ => 1.0 + (t - 19) as f32 * 0.1,
+            };
+            let mut row = vec![0.0f32; 12];
+            row[7] = x;
+            row
+        })
+        .collect();
     ep.columns.insert(
         "observation.state".into(),
         Column::F32 {
             dim: 12,
-            values: vec![0.0; 36],
+            values: states,
         },
     );
     ep.columns.insert(
         "action".into(),
         Column::F32 {
-            dim: 5,
-            values: vec![0.0; 15],
+            dim: 4,
+            values: vec![0.0; 120],
         },
     );
     w.add(&ep).unwrap();
     w.finish().unwrap();
-    let before = tree_bytes(&root);
-    let err = reward_dataset(&root, &RewardConfig::default(), false, 0, &|_, _| {})
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("camera images"), "{err}");
-    assert_eq!(before, tree_bytes(&root), "nothing written");
+    reward_dataset(&root, &RewardConfig::default(), false, 0, &|_, _| {}).unwrap();
+    let ds = LeRobotDataset::open(&root).unwrap();
+    let action = ds.features().iter().find(|(k, _)| k == "action").unwrap();
     assert_eq!(
-        std::fs::read_dir(tmp.path()).unwrap().count(),
-        1,
-        "no temporary left behind"
+        action.1.names, names,
+        "the rewrite keeps the dimensions' names"
+    );
+    let ep = ds.read_episode(0).unwrap();
+    let (dim, c) = ep.f32(COMPONENTS).unwrap();
+    assert_eq!(dim, 4);
+    let r1: Vec<f32> = c.chunks(4).map(|r| r[0]).collect();
+    // Without cameras r1 is the proprio similarity alone: in (0, 1], 1 at each sub-goal.
+    assert!(r1.iter().all(|x| *x > 0.0 && *x <= 1.0), "{r1:?}");
+    assert!(r1.iter().any(|x| *x < 0.99), "{r1:?}");
+    let Some(Column::I64(segment)) = ep.columns.get(SUBGOAL_INDEX) else {
+        panic!("no {SUBGOAL_INDEX} column");
+    };
+    assert!(
+        segment.iter().max() >= Some(&2),
+        "the stop splits the episode: {segment:?}"
     );
 
     let root2 = tmp.path().join("ds2");
@@ -167,8 +196,15 @@ fn a_dataset_without_images_or_proprio_is_refused_and_left_as_it_was() {
     );
     w.add(&ep).unwrap();
     w.finish().unwrap();
+    let before = tree_bytes(&root2);
     let err = reward_dataset(&root2, &RewardConfig::default(), false, 0, &|_, _| {})
         .unwrap_err()
         .to_string();
     assert!(err.contains("observation.state"), "{err}");
+    assert_eq!(before, tree_bytes(&root2), "nothing written");
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        2,
+        "no temporary left behind"
+    );
 }

@@ -98,6 +98,49 @@ impl ChainSampler {
         }
     }
 
+    /// Chains of `len` tasks (CALVIN: 5) drawn from `names` only (as `reinbot sim tasks`
+    /// lists them; empty: all). Errors when a name is unknown or the tasks cannot make such
+    /// chains (a chain repeats no task category, so `len` categories must be feasible one
+    /// after another).
+    pub fn with_tasks(
+        seed: u64,
+        distractors: usize,
+        names: &[String],
+        len: usize,
+    ) -> Result<Self, String> {
+        let mut sampler = Self::new(seed, distractors);
+        if !(1..=5).contains(&len) {
+            return Err(format!("chains have 1 to 5 tasks, not {len}"));
+        }
+        sampler.len = len;
+        if names.is_empty() {
+            return Ok(sampler);
+        }
+        sampler.tasks = names
+            .iter()
+            .map(|n| Task::from_name(n).ok_or_else(|| format!("unknown task `{n}`")))
+            .collect::<Result<_, _>>()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let feasible = (0..200).any(|_| {
+            let initial = InitialState::sample(&mut rng, distractors);
+            sample_chain(
+                &mut rng,
+                &symbolic_of(&initial),
+                &sampler.tasks,
+                sampler.len,
+            )
+            .is_some()
+        });
+        if !feasible {
+            return Err(format!(
+                "the tasks {names:?} make no chain of {} from 200 sampled start states; \
+                 chains need {} task categories that can follow one another",
+                sampler.len, sampler.len
+            ));
+        }
+        Ok(sampler)
+    }
+
     pub fn chain(&self, index: u64) -> Chain {
         let mut rng =
             ChaCha8Rng::seed_from_u64(self.seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
@@ -122,6 +165,26 @@ impl ChainSampler {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_task_subset_gives_chains_of_those_tasks_or_an_error() {
+        let names: Vec<String> = crate::tasks::ARTICULATED.map(String::from).to_vec();
+        let sampler = ChainSampler::with_tasks(1, 0, &names, 5).unwrap();
+        for chain in sampler.chains(50) {
+            assert_eq!(chain.tasks.len(), 5);
+            assert!(chain.tasks.iter().all(|t| names.contains(t)), "{chain:?}");
+        }
+        let few = ["open_drawer".to_string(), "turn_on_led".to_string()];
+        let single = ChainSampler::with_tasks(1, 0, &few[1..], 1).unwrap();
+        assert!(single.chains(10).iter().all(|c| c.tasks == ["turn_on_led"]));
+        assert!(ChainSampler::with_tasks(1, 0, &few, 5).is_err());
+        let unknown = ["open_the_fridge".to_string()];
+        assert!(
+            ChainSampler::with_tasks(1, 0, &unknown, 5)
+                .unwrap_err()
+                .contains("open_the_fridge")
+        );
+    }
 
     #[test]
     fn chains_are_feasible_and_repeat_no_category() {

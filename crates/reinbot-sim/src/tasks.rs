@@ -34,6 +34,19 @@ pub const PUSH_DELTA: f32 = 0.1;
 pub const ROTATE_DELTA: f32 = 60.0 * std::f32::consts::PI / 180.0;
 pub const LIFT_DELTA: f32 = 0.05;
 
+/// The eight tasks on articulated objects (drawer, sliding door, LED, light bulb): eight task
+/// categories, so CALVIN chains of five can be drawn from them alone.
+pub const ARTICULATED: [&str; 8] = [
+    "open_drawer",
+    "close_drawer",
+    "move_slider_left",
+    "move_slider_right",
+    "turn_on_led",
+    "turn_off_led",
+    "turn_on_lightbulb",
+    "turn_off_lightbulb",
+];
+
 impl Task {
     /// Every task, in a fixed order.
     pub fn all() -> Vec<Task> {

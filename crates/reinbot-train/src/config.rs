@@ -160,24 +160,88 @@ impl TrainConfig {
         })
     }
 
-    /// Takes the camera sizes and the action width from the dataset's features (a model
-    /// preset assumes the built-in simulator's).
+    /// Keeps only the cameras named in `keys` (model camera keys, e.g.
+    /// `observation.images.static`; `none` alone keeps none). A network without cameras has
+    /// no vision encoder and no image decoder: it acts from proprioception and language.
+    pub fn use_cameras(&mut self, keys: &[String]) -> Result<(), TrainError> {
+        let none = keys.len() == 1 && keys[0] == "none";
+        let known: Vec<String> = self.model.cameras.iter().map(|c| c.key.clone()).collect();
+        if !none && let Some(bad) = keys.iter().find(|k| !known.contains(k)) {
+            return Err(TrainError::Config {
+                path: "model.cameras".into(),
+                message: format!(
+                    "no camera `{bad}`; expected `none` or some of {}",
+                    known.join(", ")
+                ),
+            });
+        }
+        self.retain_cameras(|c| !none && keys.contains(&c.key));
+        Ok(())
+    }
+
+    /// Drops the cameras `keep` refuses (with their augmentation pads); without cameras the
+    /// network has no image decoder and there are no features to cache.
+    fn retain_cameras(&mut self, keep: impl Fn(&reinbot_model::config::CameraConfig) -> bool) {
+        let pads = std::mem::take(&mut self.data.shift_pad);
+        let (cams, pads): (Vec<_>, Vec<_>) = std::mem::take(&mut self.model.cameras)
+            .into_iter()
+            .zip(pads.into_iter().chain(std::iter::repeat(0)))
+            .filter(|(c, _)| keep(c))
+            .unzip();
+        self.model.cameras = cams;
+        self.data.shift_pad = pads;
+        if self.model.cameras.is_empty() {
+            self.model.image_decoder = None;
+            self.data.feature_cache = false;
+        }
+    }
+
+    /// Fits the preset to the dataset's features (a preset assumes the built-in simulator's):
+    /// camera sizes, cameras the dataset lacks dropped (a state-only dataset gets a network
+    /// without vision or image decoder), the action width, and the gripper's place in state
+    /// and action, read from the features' `names` (the entry containing "gripper"; LeRobot
+    /// datasets name their dimensions) or, when the simulator's indices do not fit, the last
+    /// dimension. The state's other dimensions are then the arm's.
     pub fn adapt_to_dataset(&mut self, ds: &reinbot_data::lerobot::LeRobotDataset) {
+        let feature = |key: &str| ds.features().iter().find(|(k, _)| k == key).map(|(_, f)| f);
         for cam in self.model.cameras.iter_mut() {
-            if let Some((_, f)) = ds.features().iter().find(|(k, _)| k == &cam.key)
+            if let Some(f) = feature(&cam.key)
                 && f.shape.len() == 3
             {
                 cam.size = [f.shape[0], f.shape[1]];
             }
         }
-        if let Some((_, f)) = ds
-            .features()
-            .iter()
-            .find(|(k, _)| k == reinbot_data::episode::ACTION)
+        self.retain_cameras(|c| feature(&c.key).is_some());
+        let gripper_of = |f: &reinbot_data::lerobot::Feature, current: usize| -> Option<usize> {
+            let named = f.names.as_array().and_then(|names| {
+                names.iter().position(|n| {
+                    n.as_str()
+                        .is_some_and(|n| n.to_lowercase().contains("gripper"))
+                })
+            });
+            let n = f.numel();
+            named.or((current >= n && n >= 2).then(|| n - 1))
+        };
+        if let Some(f) = feature(reinbot_data::episode::STATE) {
+            let n = f.numel();
+            let fits = self.data.state_gripper < n && self.data.state_arm.iter().all(|&i| i < n);
+            let named = f.names.is_array();
+            if let Some(g) = gripper_of(f, self.data.state_gripper)
+                && (named || !fits)
+            {
+                self.data.state_gripper = g;
+                self.data.state_arm = (0..n).filter(|&i| i != g).collect();
+                self.model.embodiment.state_arm_dim = self.data.state_arm.len();
+            }
+        }
+        if let Some(f) = feature(reinbot_data::episode::ACTION)
             && let Some(&n) = f.shape.first()
             && n >= 2
         {
             self.model.embodiment.action_arm_dim = n - 1;
+            if let Some(g) = gripper_of(f, self.data.action_gripper) {
+                self.data.action_gripper = g;
+            }
         }
     }
 

@@ -199,3 +199,32 @@ fn a_pretrained_text_encoder_trains_on_cached_minilm_features() {
         .to_string();
     assert!(err.contains("feature_dim"), "{err}");
 }
+
+#[test]
+fn a_policy_without_cameras_trains_from_proprio_and_language() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = config(&tmp.path().join("blind"), 40);
+    cfg.optim.batch = 8;
+    let err = cfg
+        .use_cameras(&["observation.images.wrist".to_string()])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("observation.images.wrist") && err.contains("none"),
+        "{err}"
+    );
+    cfg.use_cameras(&["none".to_string()]).unwrap();
+    assert!(cfg.model.cameras.is_empty() && cfg.model.image_decoder.is_none());
+    let s = train(&cfg, &TrainOptions::default()).unwrap();
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+    assert!(
+        mean(&s.losses[30..]) < 0.8 * mean(&s.losses[..10]),
+        "{:?}",
+        s.losses
+    );
+    // Its checkpoint loads as a policy that needs no images.
+    let net =
+        reinbot_model::checkpoint::load(&model_dir(&s.run_dir).unwrap(), &Device::flex()).unwrap();
+    assert!(net.config().cameras.is_empty());
+}

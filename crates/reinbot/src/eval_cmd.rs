@@ -35,6 +35,12 @@ pub struct EvalArgs {
     pub envs: usize,
     #[arg(long, value_parser = ["first", "chunk", "ensemble"], default_value = "first")]
     pub execution: String,
+    /// Draw chains from these tasks only (comma-separated; default: all 27).
+    #[arg(long, value_delimiter = ',')]
+    pub tasks: Vec<String>,
+    /// Tasks per chain (CALVIN: 5; 1 gives single-task success rates).
+    #[arg(long, default_value_t = 5)]
+    pub chain_len: usize,
     /// GIFs of the first N chains.
     #[arg(long, default_value_t = 3)]
     pub gifs: usize,
@@ -72,6 +78,8 @@ pub fn evaluate_args(
             gifs: if k == 0 { args.gifs } else { 0 },
             gif_dir: Some(out.join("gifs")),
             progress,
+            tasks: args.tasks.clone(),
+            chain_len: args.chain_len,
         };
         let r = if args.expert {
             evaluate(

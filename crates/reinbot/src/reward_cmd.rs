@@ -17,7 +17,8 @@ pub struct RewardArgs {
     command: Option<RewardCommand>,
     /// Dataset to compute rewards, sub-goals and returns-to-go for (stored as columns).
     dir: Option<PathBuf>,
-    /// Reward config (TOML, fields of RewardConfig); the paper's defaults otherwise.
+    /// Reward config (TOML, fields of RewardConfig) [default: the config the dataset's rewards
+    /// were computed with, else the paper's].
     #[arg(long)]
     config: Option<PathBuf>,
     /// Recompute even if the dataset has rewards under the same config.
@@ -134,7 +135,12 @@ pub fn run(args: RewardArgs) -> Result<()> {
             let dir = args.dir.context(
                 "give a dataset directory (`reinbot reward DIR`) or a subcommand (compare, bench)",
             )?;
-            let cfg = load_config(&args.config)?;
+            // Without --config, rewards already in the dataset keep the config they were made
+            // with (so --summary or --plot never silently recompute them with the defaults).
+            let cfg = match (&args.config, reinbot_reward::dataset::recorded(&dir)) {
+                (None, Some(recorded)) => recorded,
+                _ => load_config(&args.config)?,
+            };
             let bar = ProgressBar::new(1);
             bar.set_style(
                 ProgressStyle::with_template("reward [{bar:30}] {pos}/{len} episodes, eta {eta}")

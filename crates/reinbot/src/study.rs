@@ -20,7 +20,7 @@ pub struct StudyArgs {
     /// Output folder (dataset, runs, tables, plots).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Data recipe: tiny, demo, paper or a TOML file.
+    /// Data recipe: tiny, demo, articulated, paper or a TOML file.
     #[arg(long, default_value = "demo")]
     pub recipe: String,
     /// Model preset.
@@ -43,9 +43,60 @@ pub struct StudyArgs {
     pub seed: u64,
     #[arg(long, default_value_t = 10)]
     pub envs: usize,
+    /// How predicted chunks become actions: first (re-plan every step, GR-1's loop), chunk
+    /// (open loop), ensemble (ACT's temporal ensembling). Ensemble is the default because
+    /// re-planning every step hesitates where the data hesitates (`turn_on_led`, 30 clean
+    /// demos, tiny GR-1: first 0/16, ensemble 16/16).
+    #[arg(long, value_parser = ["first", "chunk", "ensemble"], default_value = "ensemble")]
+    pub execution: String,
+    /// Collect and evaluate these tasks only (comma-separated; default: the recipe's, else
+    /// all 27). Chains of five need at least five task categories.
+    #[arg(long, value_delimiter = ',')]
+    pub tasks: Vec<String>,
+    /// Run only the rows whose name contains one of these (comma-separated, case-insensitive).
+    #[arg(long, value_delimiter = ',')]
+    pub rows: Vec<String>,
+    /// Cameras the networks use (comma-separated keys, or `none`: proprio + language only)
+    /// [default: both of the simulator's].
+    #[arg(long, value_delimiter = ',')]
+    pub cameras: Vec<String>,
     /// Recollect the dataset and retrain everything.
     #[arg(long)]
     pub force: bool,
+}
+
+impl StudyArgs {
+    /// The tasks the study collects and evaluates: `--tasks`, else the recipe's.
+    pub fn tasks(&self) -> Result<Vec<String>> {
+        if !self.tasks.is_empty() {
+            return Ok(self.tasks.clone());
+        }
+        Ok(crate::data_cmd::load_recipe(&self.recipe)?.tasks)
+    }
+
+    /// The rows `--rows` selects (all when it is empty); an error when it selects none.
+    pub fn select(&self, rows: Vec<Row>) -> Result<Vec<Row>> {
+        if self.rows.is_empty() {
+            return Ok(rows);
+        }
+        let names: Vec<&str> = rows.iter().map(|r| r.name).collect();
+        let picked: Vec<Row> = rows
+            .iter()
+            .filter(|r| {
+                self.rows
+                    .iter()
+                    .any(|p| r.name.to_lowercase().contains(&p.to_lowercase()))
+            })
+            .cloned()
+            .collect();
+        anyhow::ensure!(
+            !picked.is_empty(),
+            "--rows {:?} matches none of the rows: {}",
+            self.rows,
+            names.join("; ")
+        );
+        Ok(picked)
+    }
 }
 
 /// One row of a study.
@@ -154,11 +205,14 @@ struct StudyRecord<'a> {
     rows: Vec<(String, &'a EvalResults, f64)>,
     preset: &'a str,
     recipe: &'a str,
+    tasks: &'a [String],
+    cameras: &'a [String],
     pretrain_steps: usize,
     finetune_steps: usize,
     batch: usize,
     seed: u64,
     chains: usize,
+    execution: &'a str,
     seconds: f64,
 }
 
@@ -188,6 +242,7 @@ pub fn dataset(args: &StudyArgs, out: &Path) -> Result<PathBuf> {
     }
     let mut recipe = crate::data_cmd::load_recipe(&args.recipe)?;
     recipe.seed = args.seed;
+    recipe.tasks = args.tasks()?;
     let bar = ProgressBar::new(1);
     bar.set_style(
         ProgressStyle::with_template("collect {bar:30} {pos}/{len} episodes [{elapsed} < {eta}]")
@@ -237,6 +292,9 @@ fn train_row(row: &Row, args: &StudyArgs, data: &Path, dir: &Path) -> Result<Pat
         cfg.val_every = (steps / 4).max(1);
         cfg.val_windows = 64;
         cfg.adapt_to_dataset(&reinbot_data::lerobot::LeRobotDataset::open(data)?);
+        if !args.cameras.is_empty() {
+            cfg.use_cameras(&args.cameras)?;
+        }
         Ok(cfg)
     };
     let run = |cfg: &TrainConfig| -> Result<()> {
@@ -291,10 +349,12 @@ pub fn run_study(
     out: &Path,
 ) -> Result<Vec<(String, EvalResults)>> {
     let started = Instant::now();
+    let rows = args.select(rows.to_vec())?;
     std::fs::create_dir_all(out)?;
     let data = dataset(args, out)?;
+    let tasks = args.tasks()?;
     let mut results = Vec::new();
-    for row in rows {
+    for row in &rows {
         let dir = out.join(slug(row.name));
         let model = train_row(row, args, &data, &dir)?;
         let cfg = EvalConfig {
@@ -306,12 +366,14 @@ pub fn run_study(
             gifs: 2,
             gif_dir: Some(dir.join("gifs")),
             progress: true,
+            tasks: tasks.clone(),
+            chain_len: 5,
         };
         eprintln!("{}: evaluating {} chains", row.name, cfg.chains);
         let mut policy = NetworkPolicy::load(
             &model,
             cfg.envs.min(cfg.chains).max(1),
-            reinbot_eval::ChunkExecution::First,
+            crate::eval_cmd::execution(&args.execution),
         )?;
         let r = evaluate(&mut policy, row.name, &SimConfig::default(), &cfg)?;
         std::fs::write(dir.join("results.json"), serde_json::to_string_pretty(&r)?)?;
@@ -323,15 +385,26 @@ pub fn run_study(
     let seconds = started.elapsed().as_secs_f64();
     let only: Vec<EvalResults> = results.iter().map(|r| r.1.clone()).collect();
     let md = format!(
-        "# {title}\n\npreset `{}`, recipe `{}`, pre-training {} + fine-tuning {} steps at batch {}, seed {}, {} chains of 5, EP_LEN {}; {:.0} s in all (`{}`).\n\n{}",
+        "# {title}\n\npreset `{}`, cameras {}, recipe `{}`, tasks: {}, pre-training {} + fine-tuning {} steps at batch {}, seed {}, {} chains of 5, EP_LEN {}, execution `{}`; {:.0} s in all (`{}`).\n\n{}",
         args.preset,
+        if args.cameras.is_empty() {
+            "all".to_string()
+        } else {
+            args.cameras.join(", ")
+        },
         args.recipe,
+        if tasks.is_empty() {
+            "all 27".to_string()
+        } else {
+            tasks.join(", ")
+        },
         args.pretrain_steps,
         args.finetune_steps,
         args.batch,
         args.seed,
         args.chains,
         args.ep_len,
+        args.execution,
         seconds,
         std::env::args().collect::<Vec<_>>().join(" "),
         table(&only)
@@ -344,11 +417,14 @@ pub fn run_study(
             .collect(),
         preset: &args.preset,
         recipe: &args.recipe,
+        tasks: &tasks,
+        cameras: &args.cameras,
         pretrain_steps: args.pretrain_steps,
         finetune_steps: args.finetune_steps,
         batch: args.batch,
         seed: args.seed,
         chains: args.chains,
+        execution: &args.execution,
         seconds,
     };
     std::fs::write(

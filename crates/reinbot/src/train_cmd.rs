@@ -59,6 +59,10 @@ pub struct TrainArgs {
     /// Write a checkpoint every N steps (the last few are kept).
     #[arg(long)]
     checkpoint_every: Option<usize>,
+    /// Cameras to use (comma-separated model camera keys, or `none` for a proprio + language
+    /// policy without vision) [default: every camera the dataset has].
+    #[arg(long, value_delimiter = ',')]
+    cameras: Vec<String>,
     /// Continue the run in --out from its latest checkpoint.
     #[arg(long)]
     resume: bool,
@@ -150,6 +154,9 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
         && let Ok(ds) = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset)
     {
         cfg.adapt_to_dataset(&ds);
+    }
+    if !args.cameras.is_empty() {
+        cfg.use_cameras(&args.cameras)?;
     }
     Ok(cfg)
 }

@@ -1,39 +1,21 @@
 //! `reinbot serve` with the real openpi client from PyPI (`openpi-client`, installed into
 //! target/openpi-venv on first use), then a clean stop on SIGINT.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
+
+mod common;
 
 use burn::prelude::*;
 use reinbot_model::{ModelConfig, checkpoint};
 use reinbot_train::Processor;
 
 fn openpi_python() -> PathBuf {
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/openpi-venv");
-    let python = venv.join("bin/python");
-    if !python.exists() {
-        let ok = Command::new("python3")
-            .args(["-m", "venv"])
-            .arg(&venv)
-            .status()
-            .expect("python3")
-            .success();
-        assert!(ok, "python3 -m venv failed");
-        // openpi-client 0.1.2 imports typing_extensions without declaring it.
-        let ok = Command::new(venv.join("bin/pip"))
-            .args([
-                "install",
-                "--quiet",
-                "openpi-client==0.1.2",
-                "typing_extensions",
-            ])
-            .status()
-            .expect("pip")
-            .success();
-        assert!(ok, "pip install openpi-client failed");
-    }
-    python
+    // openpi-client 0.1.2 imports typing_extensions without declaring it.
+    common::python_venv(
+        "openpi-venv",
+        &["openpi-client==0.1.2", "typing_extensions"],
+    )
 }
 
 fn tiny_checkpoint(dir: &Path) {
@@ -49,22 +31,8 @@ fn the_real_openpi_client_gets_actions_and_sigint_stops_the_server() {
     let tmp = tempfile::tempdir().unwrap();
     let model = tmp.path().join("model");
     tiny_checkpoint(&model);
-    let mut server = Command::new(env!("CARGO_BIN_EXE_reinbot"))
-        .args(["serve", "--checkpoint"])
-        .arg(&model)
-        .args(["--host", "127.0.0.1", "--port", "0"])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(server.stderr.take().unwrap()).lines();
-    let banner = lines.next().unwrap().unwrap();
-    let port = banner
-        .split("ws://127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split(' ').next())
-        .expect(&banner)
-        .to_string();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../clients/openpi_check.py");
+    let (mut server, port, mut lines) = common::serve(&model);
+    let script = common::repo().join("clients/openpi_check.py");
     let out = Command::new(openpi_python())
         .arg(script)
         .args(["--port", &port, "--requests", "3"])

@@ -33,6 +33,9 @@ pub struct WriterOptions {
     pub data_file_mb: u64,
     /// Replace an existing dataset at the output path.
     pub overwrite: bool,
+    /// `names` to record for features (e.g. carried over from a dataset being rewritten, so a
+    /// pass that adds columns keeps what the dimensions are called).
+    pub feature_names: BTreeMap<String, Value>,
 }
 
 impl Default for WriterOptions {
@@ -42,6 +45,7 @@ impl Default for WriterOptions {
             robot_type: "reinbot_sim".into(),
             data_file_mb: 100,
             overwrite: false,
+            feature_names: BTreeMap::new(),
         }
     }
 }
@@ -355,9 +359,13 @@ impl DatasetWriter {
 
         let mut feature_map = Map::new();
         for (k, f) in &features {
+            let mut f = f.clone();
+            if let Some(names) = self.opts.feature_names.get(k) {
+                f.names = names.clone();
+            }
             feature_map.insert(
                 k.clone(),
-                serde_json::to_value(f).expect("features serialise"),
+                serde_json::to_value(&f).expect("features serialise"),
             );
         }
         for k in INDEX_COLUMNS {

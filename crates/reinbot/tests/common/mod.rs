@@ -1,0 +1,55 @@
+//! Helpers the CLI tests share: Python environments from PyPI and a `reinbot serve` child.
+
+use std::io::{BufRead, BufReader, Lines};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStderr, Command, Stdio};
+
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// `target/NAME/bin/python`, creating the virtual environment and running `pip install
+/// PIP_ARGS` into it on first use.
+pub fn python_venv(name: &str, pip_args: &[&str]) -> PathBuf {
+    let venv = repo().join("target").join(name);
+    let python = venv.join("bin/python");
+    if !python.exists() {
+        let ok = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .expect("python3")
+            .success();
+        assert!(ok, "python3 -m venv {} failed", venv.display());
+        let ok = Command::new(venv.join("bin/pip"))
+            .args(["install", "--quiet"])
+            .args(pip_args)
+            .current_dir(repo())
+            .status()
+            .expect("pip")
+            .success();
+        assert!(ok, "pip install {pip_args:?} failed");
+    }
+    python
+}
+
+/// Starts `reinbot serve --checkpoint MODEL` on a free loopback port: the child, the port and
+/// the rest of its stderr.
+pub fn serve(model: &Path) -> (Child, String, Lines<BufReader<ChildStderr>>) {
+    let mut server = Command::new(env!("CARGO_BIN_EXE_reinbot"))
+        .args(["serve", "--checkpoint"])
+        .arg(model)
+        .args(["--host", "127.0.0.1", "--port", "0"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(server.stderr.take().unwrap()).lines();
+    let banner = lines.next().unwrap().unwrap();
+    let port = banner
+        .split("ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .expect(&banner)
+        .to_string();
+    (server, port, lines)
+}
