@@ -185,4 +185,14 @@ fn the_articulated_recipe_file_is_the_builtin_written_out() {
     let categories: std::collections::BTreeSet<String> =
         tasks.iter().map(|t| t.category()).collect();
     assert_eq!(categories.len(), 8);
+    // Every recipe file in the repository parses and names known tasks.
+    for entry in std::fs::read_dir(path.parent().unwrap()).unwrap() {
+        let path = entry.unwrap().path();
+        let recipe = Recipe::from_toml(&path).unwrap();
+        assert!(
+            !recipe.task_list().unwrap().is_empty(),
+            "{}",
+            path.display()
+        );
+    }
 }

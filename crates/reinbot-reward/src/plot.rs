@@ -309,10 +309,12 @@ pub fn episode_figure(
     c.img
 }
 
-/// Overlaid histograms of per-episode returns, one colour per group (e.g. data source).
+/// Overlaid histograms, one colour per group (e.g. data source), each normalised to fractions
+/// of its `unit`s (e.g. "episodes", "steps").
 pub fn histogram_figure(
     title: &str,
     xlabel: &str,
+    unit: &str,
     groups: &[(String, Vec<f64>)],
     bins: usize,
 ) -> Image {
@@ -348,7 +350,7 @@ pub fn histogram_figure(
         xlim: (lo, hi),
         ylim: (0.0, ymax),
     };
-    p.axes(&mut c, "", xlabel, "fraction of episodes");
+    p.axes(&mut c, "", xlabel, &format!("fraction of {unit}"));
     for (g, b) in counts.iter().enumerate() {
         let col = PALETTE[g % PALETTE.len()];
         for (i, v) in b.iter().enumerate() {
@@ -405,6 +407,7 @@ mod tests {
         let hist = histogram_figure(
             "returns",
             "g0",
+            "episodes",
             &[
                 ("expert".into(), vec![1.0, 2.0, 2.5]),
                 ("failed".into(), vec![0.1, 0.3]),

@@ -286,6 +286,7 @@ fn plot(dir: &Path, e: usize, out: &Path, cfg: &RewardConfig) -> Result<Vec<Path
     let hist = histogram_figure(
         &format!("return-to-go g0 by data source ({})", dir.display()),
         "g0 (dense, length-normalised)",
+        "episodes",
         &groups,
         30,
     );

@@ -453,6 +453,7 @@ fn rtg_figure(data: &Path, r: &EvalResults, out: &Path) -> Result<()> {
             r.policy
         ),
         "return-to-go (total)",
+        "steps",
         &[
             ("dataset".into(), data_rtg),
             ("predicted".into(), predicted),
