@@ -12,6 +12,9 @@ pub enum BenchCommand {
     Table1(crate::study::StudyArgs),
     /// Table 2: ReinboT without each reward component and without the RTG branch.
     Table2(crate::study::StudyArgs),
+    /// Fig. 5: ReinboT trained with expectile m = 0.5, 0.7, 0.9, 0.99; their predicted RTG
+    /// against the dataset's in one histogram (runs/fig5/rtg_predicted_vs_data.png).
+    Fig5(crate::study::StudyArgs),
     /// Training samples/s through the data pipeline per preset: trainable ViT, frozen ViT
     /// without and with the per-frame feature cache.
     Train {
@@ -58,28 +61,37 @@ pub enum BenchCommand {
     },
 }
 
+/// Trains and evaluates `rows`, writing the table under `--out` (default `default_out`).
+fn study(
+    title: &str,
+    rows: Vec<crate::study::Row>,
+    args: crate::study::StudyArgs,
+    default_out: &str,
+) -> Result<()> {
+    let out = args.out.clone().unwrap_or_else(|| default_out.into());
+    crate::study::run_study(title, &rows, &args, &out).map(|_| ())
+}
+
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
-        BenchCommand::Table1(args) => {
-            let out = args.out.clone().unwrap_or_else(|| "runs/table1".into());
-            crate::study::run_study(
-                "Table 1: mixed-quality data, CALVIN-protocol chains",
-                &crate::study::table1_rows(),
-                &args,
-                &out,
-            )
-            .map(|_| ())
-        }
-        BenchCommand::Table2(args) => {
-            let out = args.out.clone().unwrap_or_else(|| "runs/table2".into());
-            crate::study::run_study(
-                "Table 2: reward ablations",
-                &crate::study::table2_rows(),
-                &args,
-                &out,
-            )
-            .map(|_| ())
-        }
+        BenchCommand::Table1(args) => study(
+            "Table 1: mixed-quality data, CALVIN-protocol chains",
+            crate::study::table1_rows(),
+            args,
+            "runs/table1",
+        ),
+        BenchCommand::Fig5(args) => study(
+            "Fig. 5: ReinboT under several expectiles m",
+            crate::study::fig5_rows(),
+            args,
+            "runs/fig5",
+        ),
+        BenchCommand::Table2(args) => study(
+            "Table 2: reward ablations",
+            crate::study::table2_rows(),
+            args,
+            "runs/table2",
+        ),
         BenchCommand::Train {
             dataset,
             presets,

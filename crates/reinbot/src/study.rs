@@ -108,95 +108,79 @@ pub struct Row {
     pub without: Option<usize>,
     /// GR-1 trained on the annotated episodes only (no pre-training).
     pub annotated_only: bool,
+    /// The RTG loss's expectile m (the preset's, 0.9, when `None`).
+    pub expectile: Option<f64>,
+}
+
+impl Row {
+    /// Pre-trained on all data, fine-tuned on the annotated episodes, every reward component.
+    pub fn new(name: &'static str, variant: Variant, reward_mode: &'static str) -> Self {
+        Self {
+            name,
+            variant,
+            reward_mode,
+            without: None,
+            annotated_only: false,
+            expectile: None,
+        }
+    }
 }
 
 pub fn demo_rows() -> Vec<Row> {
     vec![
-        Row {
-            name: "ReinboT (dense, full)",
-            variant: Variant::Reinbot,
-            reward_mode: "dense_full",
-            without: None,
-            annotated_only: false,
-        },
-        Row {
-            name: "GR-1 (all data)",
-            variant: Variant::Gr1,
-            reward_mode: "dense_full",
-            without: None,
-            annotated_only: false,
-        },
+        Row::new("ReinboT (dense, full)", Variant::Reinbot, "dense_full"),
+        Row::new("GR-1 (all data)", Variant::Gr1, "dense_full"),
     ]
 }
 
 pub fn table1_rows() -> Vec<Row> {
-    let r = |name, variant, reward_mode, annotated_only| Row {
-        name,
-        variant,
-        reward_mode,
-        without: None,
-        annotated_only,
-    };
     vec![
-        r("GR-1 (annotated data)", Variant::Gr1, "dense_full", true),
-        r("GR-1 (all data)", Variant::Gr1, "dense_full", false),
-        r("RWR (sparse)", Variant::Rwr, "sparse", false),
-        r(
-            "RWR (sub-goal sparse)",
-            Variant::Rwr,
-            "subgoal_sparse",
-            false,
-        ),
-        r("RWR (dense)", Variant::Rwr, "dense_single", false),
-        r("ReinboT (sparse)", Variant::Reinbot, "sparse", false),
-        r(
+        Row {
+            annotated_only: true,
+            ..Row::new("GR-1 (annotated data)", Variant::Gr1, "dense_full")
+        },
+        Row::new("GR-1 (all data)", Variant::Gr1, "dense_full"),
+        Row::new("RWR (sparse)", Variant::Rwr, "sparse"),
+        Row::new("RWR (sub-goal sparse)", Variant::Rwr, "subgoal_sparse"),
+        Row::new("RWR (dense)", Variant::Rwr, "dense_single"),
+        Row::new("ReinboT (sparse)", Variant::Reinbot, "sparse"),
+        Row::new(
             "ReinboT (sub-goal sparse)",
             Variant::Reinbot,
             "subgoal_sparse",
-            false,
         ),
-        r(
-            "ReinboT (dense, single)",
-            Variant::Reinbot,
-            "dense_single",
-            false,
-        ),
-        r(
-            "ReinboT (dense, full)",
-            Variant::Reinbot,
-            "dense_full",
-            false,
-        ),
+        Row::new("ReinboT (dense, single)", Variant::Reinbot, "dense_single"),
+        Row::new("ReinboT (dense, full)", Variant::Reinbot, "dense_full"),
     ]
 }
 
 pub fn table2_rows() -> Vec<Row> {
-    let w = |name, i| Row {
-        name,
-        variant: Variant::Reinbot,
-        reward_mode: "dense_full",
+    let without = |name, i| Row {
         without: Some(i),
-        annotated_only: false,
+        ..Row::new(name, Variant::Reinbot, "dense_full")
     };
     vec![
-        Row {
-            name: "ReinboT (full)",
-            variant: Variant::Reinbot,
-            reward_mode: "dense_full",
-            without: None,
-            annotated_only: false,
-        },
-        w("w/o r1 (sub-goal achievement)", 1),
-        w("w/o r2 (task progress)", 2),
-        w("w/o r3 (behaviour smoothness)", 3),
-        w("w/o r4 (task completion)", 4),
-        Row {
-            name: "w/o ReturnToGo (GR-1)",
-            variant: Variant::Gr1,
-            reward_mode: "dense_full",
-            without: None,
-            annotated_only: false,
-        },
+        Row::new("ReinboT (full)", Variant::Reinbot, "dense_full"),
+        without("w/o r1 (sub-goal achievement)", 1),
+        without("w/o r2 (task progress)", 2),
+        without("w/o r3 (behaviour smoothness)", 3),
+        without("w/o r4 (task completion)", 4),
+        Row::new("w/o ReturnToGo (GR-1)", Variant::Gr1, "dense_full"),
+    ]
+}
+
+/// Fig. 5: ReinboT trained with several expectiles m; the figure overlays each one's predicted
+/// RTG on the dataset's.
+pub fn fig5_rows() -> Vec<Row> {
+    let m = |name, m| Row {
+        expectile: Some(m),
+        ..Row::new(name, Variant::Reinbot, "dense_full")
+    };
+    vec![
+        m("ReinboT m = 0.5", 0.5),
+        m("ReinboT m = 0.7", 0.7),
+        m("ReinboT m = 0.9", 0.9),
+        m("ReinboT m = 0.99", 0.99),
     ]
 }
 
@@ -282,6 +266,9 @@ fn train_row(row: &Row, args: &StudyArgs, data: &Path, dir: &Path) -> Result<Pat
         cfg.reward_mode = row.reward_mode.into();
         if let Some(i) = row.without {
             cfg.components[i - 1] = false;
+        }
+        if let Some(m) = row.expectile {
+            cfg.model.loss.expectile = m;
         }
         cfg.stage = stage;
         cfg.seed = args.seed;
@@ -378,9 +365,31 @@ pub fn run_study(
         let r = evaluate(&mut policy, row.name, &SimConfig::default(), &cfg)?;
         std::fs::write(dir.join("results.json"), serde_json::to_string_pretty(&r)?)?;
         if !r.predicted_rtg.is_empty() {
-            rtg_figure(&data, &r, &dir.join("rtg_predicted_vs_data.png"))?;
+            let title = format!(
+                "{}: predicted RTG during evaluation vs the dataset's RTG",
+                r.policy
+            );
+            let out = dir.join("rtg_predicted_vs_data.png");
+            rtg_figure(&data, row.reward_mode, &title, &[&r], &out)?;
         }
         results.push((row.name.to_string(), r));
+    }
+    // The dense-return rows together, one colour each (Fig. 5 when they differ in m).
+    let dense: Vec<&EvalResults> = rows
+        .iter()
+        .zip(&results)
+        .filter(|(row, (_, r))| row.reward_mode == "dense_full" && !r.predicted_rtg.is_empty())
+        .map(|(_, (_, r))| r)
+        .collect();
+    if dense.len() >= 2 {
+        let title = "predicted RTG during evaluation vs the dataset's RTG (dense, full)";
+        rtg_figure(
+            &data,
+            "dense_full",
+            title,
+            &dense,
+            &out.join("rtg_predicted_vs_data.png"),
+        )?;
     }
     let seconds = started.elapsed().as_secs_f64();
     let only: Vec<EvalResults> = results.iter().map(|r| r.1.clone()).collect();
@@ -436,30 +445,40 @@ pub fn run_study(
     Ok(results)
 }
 
-/// Fig. 5: the RTG the policy predicted during evaluation against the dataset's RTG.
-fn rtg_figure(data: &Path, r: &EvalResults, out: &Path) -> Result<()> {
+/// Fig. 5: the RTG each policy predicted during evaluation against the dataset's RTG under
+/// `reward_mode`.
+fn rtg_figure(
+    data: &Path,
+    reward_mode: &str,
+    title: &str,
+    results: &[&EvalResults],
+    out: &Path,
+) -> Result<()> {
+    use reinbot_reward::dataset::{RTG, RTG_SPARSE, RTG_SUBGOAL_SPARSE};
+    let key = match reward_mode {
+        "sparse" => RTG_SPARSE,
+        "subgoal_sparse" => RTG_SUBGOAL_SPARSE,
+        _ => RTG,
+    };
     let ds = reinbot_data::lerobot::LeRobotDataset::open(data)?;
     let mut data_rtg = Vec::new();
     for e in 0..ds.episodes().len() {
         let ep = ds.read_episode(e)?;
-        if let Some((d, v)) = ep.f32(reinbot_reward::dataset::RTG) {
+        if let Some((d, v)) = ep.f32(key) {
             data_rtg.extend(v.chunks(d).map(|row| row[0] as f64));
         }
     }
-    let predicted: Vec<f64> = r.predicted_rtg.iter().map(|x| *x as f64).collect();
-    let img = reinbot_reward::plot::histogram_figure(
-        &format!(
-            "{}: predicted RTG during evaluation vs the dataset's RTG",
-            r.policy
-        ),
-        "return-to-go (total)",
-        "steps",
-        &[
-            ("dataset".into(), data_rtg),
-            ("predicted".into(), predicted),
-        ],
-        40,
-    );
+    let mut groups = vec![("dataset".to_string(), data_rtg)];
+    for r in results {
+        let name = if results.len() == 1 {
+            "predicted".to_string()
+        } else {
+            r.policy.clone()
+        };
+        groups.push((name, r.predicted_rtg.iter().map(|x| *x as f64).collect()));
+    }
+    let img =
+        reinbot_reward::plot::histogram_figure(title, "return-to-go (total)", "steps", &groups, 40);
     reinbot_sim::image_io::write_png(out, &img)?;
     Ok(())
 }
