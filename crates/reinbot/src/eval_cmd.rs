@@ -33,7 +33,10 @@ pub struct EvalArgs {
     /// Environments stepped together (one batched forward pass for all).
     #[arg(long, default_value_t = 16)]
     pub envs: usize,
-    #[arg(long, value_parser = ["first", "chunk", "ensemble"], default_value = "first")]
+    /// How predicted chunks become actions: first (re-plan every step, GR-1's loop), chunk
+    /// (open loop), ensemble (ACT's temporal ensembling; the default, as in the studies:
+    /// re-planning every step stalls where the data pauses).
+    #[arg(long, value_parser = ["first", "chunk", "ensemble"], default_value = "ensemble")]
     pub execution: String,
     /// Draw chains from these tasks only (comma-separated; default: all 27).
     #[arg(long, value_delimiter = ',')]
