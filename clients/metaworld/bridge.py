@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 import warnings
@@ -144,8 +145,6 @@ def write_lerobot(out: Path, episodes: list[dict], seed: int) -> None:
     task_index = {t: i for i, t in enumerate(tasks)}
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     if tmp.exists():
-        import shutil
-
         shutil.rmtree(tmp)
     (tmp / "data/chunk-000").mkdir(parents=True)
     (tmp / "meta/episodes/chunk-000").mkdir(parents=True)
@@ -264,8 +263,6 @@ def write_lerobot(out: Path, episodes: list[dict], seed: int) -> None:
     ]
     (tmp / "meta/reinbot.json").write_text(json.dumps({"episodes": meta, "seed": seed}))
     if out.exists():
-        import shutil
-
         old = out.parent / f".{out.name}.old-{os.getpid()}"
         out.rename(old)
         tmp.rename(out)

@@ -59,7 +59,7 @@ impl Default for EvalConfig {
             gif_dir: None,
             progress: false,
             tasks: Vec::new(),
-            chain_len: 5,
+            chain_len: calvin_chain_len(),
         }
     }
 }

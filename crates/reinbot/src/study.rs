@@ -354,7 +354,7 @@ pub fn run_study(
             gif_dir: Some(dir.join("gifs")),
             progress: true,
             tasks: tasks.clone(),
-            chain_len: 5,
+            ..EvalConfig::default()
         };
         eprintln!("{}: evaluating {} chains", row.name, cfg.chains);
         let mut policy = NetworkPolicy::load(
