@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use reinbot_sim::Image;
+use reinbot_core::Image;
 use serde::Serialize;
 
 use crate::DataError;

@@ -22,8 +22,7 @@ use crate::episode::{
 };
 use crate::lerobot::{DatasetWriter, WriteSummary, WriterOptions};
 
-pub const STATIC_CAMERA: &str = "observation.images.static";
-pub const GRIPPER_CAMERA: &str = "observation.images.gripper";
+pub use reinbot_core::columns::{GRIPPER_CAMERA, STATIC_CAMERA};
 
 /// A collection recipe.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -122,6 +121,21 @@ impl Recipe {
     }
 
     pub const BUILTIN: [&'static str; 4] = ["tiny", "demo", "articulated", "paper"];
+
+    /// A built-in recipe by name, else a recipe TOML file.
+    pub fn load(name_or_path: &str) -> Result<Recipe, DataError> {
+        if let Some(r) = Recipe::builtin(name_or_path) {
+            return Ok(r);
+        }
+        let path = Path::new(name_or_path);
+        if !path.exists() {
+            return Err(DataError::Invalid(format!(
+                "no built-in recipe `{name_or_path}` (have {}) and no such file",
+                Recipe::BUILTIN.join(", ")
+            )));
+        }
+        Recipe::from_toml(path)
+    }
 
     pub fn from_toml(path: &Path) -> Result<Recipe, DataError> {
         let text = std::fs::read_to_string(path).map_err(crate::io_error(path))?;

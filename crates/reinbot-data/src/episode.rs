@@ -2,54 +2,14 @@
 
 use std::collections::BTreeMap;
 
-use reinbot_sim::Image;
+use reinbot_core::Image;
 use serde::{Deserialize, Serialize};
 
 use crate::DataError;
 
+pub use reinbot_core::Source;
 /// Standard feature keys (LeRobot's names).
-pub const STATE: &str = "observation.state";
-pub const ENV_STATE: &str = "observation.environment_state";
-pub const ACTION: &str = "action";
-pub const REWARD: &str = "next.reward";
-pub const DONE: &str = "next.done";
-pub const SUCCESS: &str = "next.success";
-pub const IMAGE_PREFIX: &str = "observation.images.";
-
-/// Where an episode came from. Mixed-quality training keys on it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Source {
-    /// Scripted expert with an instruction.
-    Expert,
-    /// Expert under action noise (may fail).
-    Noisy,
-    /// A rollout that failed (kept with its success flag).
-    Failed,
-    /// Long expert task chains stored without instructions.
-    Play,
-    /// Brought in from another format (LeRobot, CALVIN).
-    Imported,
-}
-
-impl Source {
-    pub const ALL: [Source; 5] = [
-        Source::Expert,
-        Source::Noisy,
-        Source::Failed,
-        Source::Play,
-        Source::Imported,
-    ];
-    pub fn name(self) -> &'static str {
-        match self {
-            Source::Expert => "expert",
-            Source::Noisy => "noisy",
-            Source::Failed => "failed",
-            Source::Play => "play",
-            Source::Imported => "imported",
-        }
-    }
-}
+pub use reinbot_core::columns::{ACTION, DONE, ENV_STATE, IMAGE_PREFIX, REWARD, STATE, SUCCESS};
 
 /// Per-episode facts LeRobot has no field for (kept in `meta/reinbot.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

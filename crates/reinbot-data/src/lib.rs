@@ -6,15 +6,16 @@
 //! - [`lerobot`]: the LeRobot v3.0 layout, read and written (images embedded in the data
 //!   parquet; MP4-backed cameras decoded with `ffmpeg`). reinbot's own per-episode metadata
 //!   goes to `meta/reinbot.json`, which LeRobot ignores.
-//! - [`collect`]: mixed-quality datasets from the built-in simulator, from a recipe.
+//! - `collect` (feature `collect`, which links the simulator): mixed-quality datasets from
+//!   the built-in simulator, from a recipe.
 //! - [`calvin`]: CALVIN's npz format imported.
 //! - [`window`]: training windows (history, action chunks, future frame) over a bounded
 //!   episode cache.
 
 pub mod calvin;
+#[cfg(feature = "collect")]
 pub mod collect;
 pub mod episode;
-pub mod image;
 pub mod lerobot;
 pub mod npy;
 pub mod pickle;
@@ -58,6 +59,7 @@ pub enum DataError {
     Exists(String),
     #[error("{0}")]
     Invalid(String),
+    #[cfg(feature = "collect")]
     #[error(transparent)]
     Sim(#[from] reinbot_sim::SimError),
 }

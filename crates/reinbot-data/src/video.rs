@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use reinbot_sim::Image;
+use reinbot_core::Image;
 
 use crate::DataError;
 

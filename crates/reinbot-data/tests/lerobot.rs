@@ -3,9 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
+use reinbot_core::Image;
 use reinbot_data::lerobot::{DatasetWriter, LeRobotDataset, WriterOptions};
 use reinbot_data::{Column, DataError, Episode, EpisodeMeta, Source};
-use reinbot_sim::Image;
 use serde_json::Value;
 
 fn fixture(name: &str) -> PathBuf {

@@ -1,4 +1,4 @@
-//! The CALVIN protocol (DESIGN.md §5) in reinbot-sim: seeded chains of five instructions, EP_LEN
+//! The CALVIN protocol (docs/DESIGN.md §5) in reinbot-sim: seeded chains of five instructions, EP_LEN
 //! steps per subtask, the policy reset per subtask, the task oracle judging against the scene
 //! at the subtask's start, a failure ending the chain. Many environments step together and the
 //! policy acts for all of them in one batch.
@@ -11,10 +11,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use reinbot_core::{Image, Suite};
 use reinbot_sim::chain::ChainSampler;
 use reinbot_sim::config::{SimConfig, Variation};
 use reinbot_sim::env::Env;
-use reinbot_sim::render::Image;
 use reinbot_sim::state::SceneState;
 use reinbot_sim::tasks::Task;
 use serde::{Deserialize, Serialize};
@@ -28,7 +28,7 @@ pub struct EvalConfig {
     pub seed: u64,
     /// Steps per subtask (CALVIN: 360 at 30 Hz; our 20 Hz sim: 240).
     pub ep_len: u32,
-    pub suite: String,
+    pub suite: Suite,
     /// Environments stepped together.
     pub envs: usize,
     /// GIFs of the first this many chains (static camera).
@@ -43,8 +43,11 @@ pub struct EvalConfig {
     pub chain_len: usize,
 }
 
+/// Tasks per chain in the CALVIN protocol.
+pub const CALVIN_CHAIN_LEN: usize = 5;
+
 fn calvin_chain_len() -> usize {
-    5
+    CALVIN_CHAIN_LEN
 }
 
 impl Default for EvalConfig {
@@ -53,7 +56,7 @@ impl Default for EvalConfig {
             chains: 100,
             seed: 0,
             ep_len: 240,
-            suite: "standard".into(),
+            suite: Suite::Standard,
             envs: 16,
             gifs: 0,
             gif_dir: None,
@@ -67,7 +70,7 @@ impl Default for EvalConfig {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvalResults {
     pub policy: String,
-    pub suite: String,
+    pub suite: Suite,
     pub seed: u64,
     pub chains: usize,
     /// The tasks chains were drawn from (empty: all).
@@ -119,19 +122,13 @@ pub fn evaluate(
     sim: &SimConfig,
     cfg: &EvalConfig,
 ) -> Result<EvalResults, EvalError> {
-    let variation = Variation::for_suite(&cfg.suite).ok_or_else(|| {
-        EvalError::Config(format!(
-            "unknown suite `{}`; expected one of {}",
-            cfg.suite,
-            reinbot_sim::config::SUITES.join(", ")
-        ))
-    })?;
+    let variation = Variation::for_suite(cfg.suite);
     let sim = SimConfig {
         variation,
         ep_len: cfg.ep_len,
         ..sim.clone()
     };
-    let heldout = cfg.suite == "unseen_instructions";
+    let heldout = cfg.suite.heldout_instructions();
     let sampler = ChainSampler::with_tasks(
         cfg.seed,
         sim.variation.distractors as usize,
@@ -254,7 +251,7 @@ pub fn evaluate(
                 let r = running[s].take().expect("active");
                 if let (Some(dir), false) = (&cfg.gif_dir, r.frames.is_empty()) {
                     let _ = std::fs::create_dir_all(dir);
-                    let _ = reinbot_sim::image_io::write_gif(
+                    let _ = reinbot_core::image::write_gif(
                         &dir.join(format!("chain_{:03}.gif", r.chain)),
                         &r.frames,
                         10,
@@ -286,7 +283,7 @@ pub fn evaluate(
     let seconds = started.elapsed().as_secs_f64();
     Ok(EvalResults {
         policy: name.into(),
-        suite: cfg.suite.clone(),
+        suite: cfg.suite,
         seed: cfg.seed,
         chains: report.chains,
         tasks: cfg.tasks.clone(),

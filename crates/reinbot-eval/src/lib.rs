@@ -1,13 +1,14 @@
 //! # reinbot-eval
 //!
-//! CALVIN-protocol evaluation of policies in the built-in simulator (DESIGN.md §5): the
+//! CALVIN-protocol evaluation of policies in the built-in simulator (docs/DESIGN.md §5): the
 //! harness, the scripted-expert and network policies, and result tables.
 
 pub mod harness;
 pub mod policy;
 
-pub use harness::{EvalConfig, EvalResults, evaluate, table};
-pub use policy::{ChunkExecution, ExpertPolicy, NetworkPolicy, Policy};
+pub use harness::{CALVIN_CHAIN_LEN, EvalConfig, EvalResults, evaluate, table};
+pub use policy::{ExpertPolicy, NetworkPolicy, Policy};
+pub use reinbot_core::{ChunkExecution, Suite};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {

@@ -5,7 +5,6 @@ use burn::prelude::*;
 use reinbot_eval::{ChunkExecution, EvalConfig, ExpertPolicy, NetworkPolicy, evaluate};
 use reinbot_model::ModelConfig;
 use reinbot_sim::config::SimConfig;
-use reinbot_train::Processor;
 
 #[test]
 fn the_expert_through_the_harness_scores_at_least_4_5() {
@@ -39,11 +38,11 @@ fn the_expert_through_the_harness_scores_at_least_4_5() {
 
 #[test]
 fn a_random_network_scores_about_zero() {
-    let model = ModelConfig::preset("tiny").unwrap();
+    let model = ModelConfig::for_preset(reinbot_model::Preset::Tiny);
     let device = Device::flex();
     device.seed(4);
     let net = model.init(&device).unwrap();
-    let processor = Processor::identity(&model);
+    let processor = model.identity_processor();
     let cfg = EvalConfig {
         chains: 4,
         envs: 4,

@@ -117,7 +117,7 @@ pub fn bench_model(
     let infer_ms = median(cached);
     let infer_reencode_ms = median(reencode);
     Ok(ModelBench {
-        preset: cfg.preset.clone(),
+        preset: cfg.preset.name().into(),
         trainable_params: summary.trainable_params,
         frozen_params: summary.frozen_params,
         batch,

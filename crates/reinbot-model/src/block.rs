@@ -1,5 +1,5 @@
 //! A pre-norm transformer block: `x + attn(ln(x)); x + mlp(ln(x))`. GPT-2 style with ReLU in the
-//! backbone (DESIGN.md §3), GELU in the ViT and the heads.
+//! backbone (docs/DESIGN.md §3), GELU in the ViT and the heads.
 
 use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;

@@ -147,3 +147,41 @@ pub fn load(dir: &Path, device: &Device) -> Result<ReinboT, ModelError> {
     load_weights(&mut net, &dir.join(WEIGHTS))?;
     Ok(net)
 }
+
+/// A training run's directory: the final model in `RUN/model`, periodic checkpoints in
+/// `RUN/checkpoints/step-NNNNNNNN/` (each complete once its `state.json` exists).
+pub const RUN_FINAL: &str = "model";
+pub const RUN_CHECKPOINTS: &str = "checkpoints";
+pub const RUN_STATE: &str = "state.json";
+
+/// Checkpoints of a run, newest first.
+pub fn run_checkpoints(run: &Path) -> Vec<(usize, PathBuf)> {
+    let mut out: Vec<(usize, PathBuf)> = std::fs::read_dir(run.join(RUN_CHECKPOINTS))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let step = name.strip_prefix("step-")?.parse().ok()?;
+            e.path().join(RUN_STATE).exists().then(|| (step, e.path()))
+        })
+        .collect();
+    out.sort_by(|a, b| b.0.cmp(&a.0));
+    out
+}
+
+/// A model directory from a run directory (its final model, else its newest checkpoint) or a
+/// model directory itself.
+pub fn model_dir(path: &Path) -> Result<PathBuf, ModelError> {
+    if path.join(WEIGHTS).exists() {
+        return Ok(path.to_path_buf());
+    }
+    if path.join(RUN_FINAL).join(WEIGHTS).exists() {
+        return Ok(path.join(RUN_FINAL));
+    }
+    run_checkpoints(path)
+        .into_iter()
+        .next()
+        .map(|(_, p)| p)
+        .ok_or_else(|| file_error(path, "no model or checkpoint found"))
+}

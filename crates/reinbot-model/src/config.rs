@@ -1,7 +1,7 @@
-//! Model configuration with named presets: `tiny` (tests), `small` (CPU runs), `paper` (the
-//! published sizes: Appendix Table 3 and DESIGN.md §3). Every size and loss weight is a field,
-//! so a TOML file can override any of them.
+//! Model configuration. Every size and loss weight is a field, so a TOML file can override any
+//! of them; the named presets (`tiny`, `small`, `paper`) are in [`crate::presets`].
 
+pub use reinbot_core::Preset;
 use serde::{Deserialize, Serialize};
 
 use crate::ModelError;
@@ -162,7 +162,7 @@ impl Default for LossConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
-    pub preset: String,
+    pub preset: Preset,
     pub backbone: BackboneConfig,
     /// Zero, one or two cameras, in token order.
     pub cameras: Vec<CameraConfig>,
@@ -179,227 +179,23 @@ pub struct ModelConfig {
     pub loss: LossConfig,
 }
 
-/// The built-in simulator's cameras at their default sizes.
-fn sim_cameras() -> Vec<CameraConfig> {
-    vec![
-        CameraConfig {
-            key: "observation.images.static".into(),
-            size: [96, 96],
-        },
-        CameraConfig {
-            key: "observation.images.gripper".into(),
-            size: [64, 64],
-        },
-    ]
-}
-
 impl ModelConfig {
-    pub const PRESETS: [&'static str; 3] = ["tiny", "small", "paper"];
-
-    pub fn preset(name: &str) -> Option<Self> {
-        let cfg = match name {
-            "tiny" => Self {
-                preset: name.into(),
-                backbone: BackboneConfig {
-                    hidden: 32,
-                    layers: 2,
-                    heads: 2,
-                    mlp_ratio: 4,
-                    dropout: 0.0,
-                    history: 4,
-                },
-                cameras: sim_cameras(),
-                vision: VisionConfig {
-                    patch: 16,
-                    width: 32,
-                    layers: 1,
-                    heads: 2,
-                    mlp_ratio: 2,
-                    frozen: false,
-                },
-                resampler: ResamplerConfig {
-                    latents: 3,
-                    depth: 1,
-                    heads: 2,
-                    head_dim: 16,
-                },
-                text: TextConfig {
-                    encoder: TextEncoderKind::Learned,
-                    vocab: 512,
-                    max_words: 12,
-                    feature_dim: 384,
-                },
-                embodiment: EmbodimentConfig {
-                    state_arm_dim: 6,
-                    action_arm_dim: 4,
-                    chunk: 3,
-                    scene_dim: None,
-                },
-                rtg: Some(RtgConfig {
-                    width: 32,
-                    layers: 1,
-                    heads: 2,
-                    dim: 5,
-                }),
-                cvae: CvaeConfig {
-                    latent: 8,
-                    width: 32,
-                    heads: 2,
-                    encoder_layers: 1,
-                    decoder_layers: 1,
-                },
-                image_decoder: Some(ImageDecoderConfig {
-                    queries: 2,
-                    width: 32,
-                    layers: 1,
-                    heads: 2,
-                    patch: 16,
-                    future: 3,
-                }),
-                loss: LossConfig::default(),
-            },
-            "small" => Self {
-                preset: name.into(),
-                backbone: BackboneConfig {
-                    hidden: 128,
-                    layers: 4,
-                    heads: 4,
-                    mlp_ratio: 4,
-                    dropout: 0.1,
-                    history: 10,
-                },
-                cameras: sim_cameras(),
-                vision: VisionConfig {
-                    patch: 16,
-                    width: 96,
-                    layers: 2,
-                    heads: 4,
-                    mlp_ratio: 2,
-                    frozen: false,
-                },
-                resampler: ResamplerConfig {
-                    latents: 9,
-                    depth: 1,
-                    heads: 4,
-                    head_dim: 32,
-                },
-                text: TextConfig {
-                    encoder: TextEncoderKind::Learned,
-                    vocab: 2048,
-                    max_words: 16,
-                    feature_dim: 384,
-                },
-                embodiment: EmbodimentConfig {
-                    state_arm_dim: 6,
-                    action_arm_dim: 4,
-                    chunk: 5,
-                    scene_dim: None,
-                },
-                rtg: Some(RtgConfig {
-                    width: 64,
-                    layers: 2,
-                    heads: 4,
-                    dim: 5,
-                }),
-                cvae: CvaeConfig {
-                    latent: 16,
-                    width: 64,
-                    heads: 4,
-                    encoder_layers: 2,
-                    decoder_layers: 2,
-                },
-                image_decoder: Some(ImageDecoderConfig {
-                    queries: 4,
-                    width: 64,
-                    layers: 1,
-                    heads: 4,
-                    patch: 16,
-                    future: 3,
-                }),
-                loss: LossConfig::default(),
-            },
-            "paper" => Self {
-                preset: name.into(),
-                backbone: BackboneConfig {
-                    hidden: 384,
-                    layers: 12,
-                    heads: 12,
-                    mlp_ratio: 4,
-                    dropout: 0.1,
-                    history: 10,
-                },
-                // GR-1 resizes both cameras to MAE's 224².
-                cameras: sim_cameras()
-                    .into_iter()
-                    .map(|c| CameraConfig {
-                        size: [224, 224],
-                        ..c
-                    })
-                    .collect(),
-                // MAE ViT-B/16, frozen.
-                vision: VisionConfig {
-                    patch: 16,
-                    width: 768,
-                    layers: 12,
-                    heads: 12,
-                    mlp_ratio: 4,
-                    frozen: true,
-                },
-                resampler: ResamplerConfig {
-                    latents: 9,
-                    depth: 3,
-                    heads: 4,
-                    head_dim: 128,
-                },
-                text: TextConfig {
-                    encoder: TextEncoderKind::Pretrained,
-                    vocab: 2048,
-                    max_words: 16,
-                    feature_dim: 512,
-                },
-                embodiment: EmbodimentConfig {
-                    state_arm_dim: 6,
-                    action_arm_dim: 6,
-                    chunk: 5,
-                    scene_dim: None,
-                },
-                rtg: Some(RtgConfig {
-                    width: 128,
-                    layers: 2,
-                    heads: 4,
-                    dim: 5,
-                }),
-                cvae: CvaeConfig {
-                    latent: 32,
-                    width: 128,
-                    heads: 4,
-                    encoder_layers: 4,
-                    decoder_layers: 4,
-                },
-                image_decoder: Some(ImageDecoderConfig {
-                    queries: 9,
-                    width: 384,
-                    layers: 2,
-                    heads: 16,
-                    patch: 16,
-                    future: 3,
-                }),
-                loss: LossConfig::default(),
-            },
-            _ => return None,
-        };
-        Some(cfg)
+    /// The named preset's network (see [`crate::presets`]).
+    pub fn for_preset(preset: Preset) -> Self {
+        crate::presets::PresetSpec::of(preset).model
     }
 
-    /// A preset by name, or an error listing the presets.
-    pub fn named(name: &str) -> Result<Self, ModelError> {
-        Self::preset(name).ok_or_else(|| ModelError::Config {
-            field: "preset".into(),
-            message: format!(
-                "unknown preset `{name}`; expected one of {}",
-                Self::PRESETS.join(", ")
-            ),
-        })
+    /// A processor that leaves values as they are, for this network's sizes (benchmarks and
+    /// tests of untrained networks).
+    pub fn identity_processor(&self) -> reinbot_core::Processor {
+        reinbot_core::Processor::identity(
+            self.embodiment.state_arm_dim,
+            self.embodiment.action_arm_dim,
+            self.cameras
+                .iter()
+                .map(|c| (c.key.clone(), c.size))
+                .collect(),
+        )
     }
 
     /// The GR-1 baseline of this config: no RTG branch.

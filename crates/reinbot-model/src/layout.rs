@@ -1,4 +1,4 @@
-//! GR-1's token layout (DESIGN.md §3) and the attention mask over it.
+//! GR-1's token layout (docs/DESIGN.md §3) and the attention mask over it.
 //!
 //! Per timestep: language (1), state (1), [scene (1)], for each camera its resampled patch
 //! tokens then its CLS token, then the query tokens [RTG], [ACTION] and [IMAGE] × n per camera.

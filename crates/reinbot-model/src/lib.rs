@@ -1,10 +1,10 @@
 //! # reinbot-model
 //!
-//! The ReinboT network in Burn 0.22 (paper §4.2, DESIGN.md §3): configuration presets, GR-1's
+//! The ReinboT network in Burn 0.22 (paper §4.2, docs/DESIGN.md §3): configuration presets, GR-1's
 //! token layout and attention mask, the encoders (learned or pretrained text, ViT + perceiver
 //! resampler, GR-1's state encoder), the GPT backbone, the RTG decoder, the CVAE action
 //! decoder, the future-image decoder, the loss, checkpoints, and MiniLM for real pretrained
-//! text features.
+//! text features, and the network at test time ([`policy`]).
 
 pub mod attention;
 pub mod backbone;
@@ -19,6 +19,8 @@ pub mod layout;
 pub mod loss;
 pub mod minilm;
 pub mod model;
+pub mod policy;
+pub mod presets;
 pub mod proprio;
 pub mod rtg_decoder;
 pub mod summary;
@@ -30,6 +32,9 @@ pub use batch::{FrameInput, TrainBatch, synthetic_batch};
 pub use config::{BackboneConfig, ModelConfig};
 pub use layout::{Slot, TokenLayout};
 pub use model::{Act, Observations, ReinboT, TrainOutput};
+pub use policy::NetworkPolicy;
+pub use presets::{PresetSpec, TrainingDefaults};
+pub use reinbot_core::Preset;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {

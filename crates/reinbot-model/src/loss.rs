@@ -1,4 +1,4 @@
-//! ReinboT's training loss (paper Eq. 11, DESIGN.md §3):
+//! ReinboT's training loss (paper Eq. 11, docs/DESIGN.md §3):
 //! L = λ·L_RTG + L_arm + w_g·L_gripper + w_i·L_image + β·KL, each term a mean over the steps
 //! (and chunk entries) that exist.
 

@@ -1,4 +1,4 @@
-//! The ReinboT network (paper Fig. 2, DESIGN.md §3), top to bottom:
+//! The ReinboT network (paper Fig. 2, docs/DESIGN.md §3), top to bottom:
 //!
 //! 1. language, state, scene and per-camera image tokens for each of the last `history` steps;
 //! 2. query tokens [RTG], [ACTION], [IMAGE]×n appended to every step;

@@ -73,7 +73,7 @@ impl ReinboT {
             })
             .collect();
         ModelSummary {
-            preset: cfg.preset.clone(),
+            preset: cfg.preset.name().into(),
             trainable_params: modules.iter().map(|m| m.trainable).sum(),
             frozen_params: modules.iter().map(|m| m.frozen).sum(),
             tokens_per_step: cfg.layout().tokens_per_step(),

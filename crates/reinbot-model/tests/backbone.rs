@@ -6,7 +6,7 @@ use burn::tensor::Distribution;
 use reinbot_model::{ModelConfig, TokenLayout};
 
 fn setup() -> (reinbot_model::Backbone, TokenLayout, Device, ModelConfig) {
-    let cfg = ModelConfig::preset("tiny").unwrap();
+    let cfg = ModelConfig::for_preset(reinbot_model::Preset::Tiny);
     let device = Device::flex();
     let backbone = cfg.backbone.init(&device);
     (backbone, cfg.layout(), device, cfg)
@@ -138,10 +138,12 @@ fn dropping_image_queries_changes_no_other_output() {
 
 #[test]
 fn presets_build_and_the_paper_layout_has_gr1s_token_count() {
-    for name in ModelConfig::PRESETS {
-        assert!(ModelConfig::preset(name).is_some(), "{name}");
+    for &preset in reinbot_model::Preset::ALL {
+        let cfg = ModelConfig::for_preset(preset);
+        assert_eq!(cfg.preset, preset);
+        cfg.validate().unwrap();
     }
-    let paper = ModelConfig::preset("paper").unwrap();
+    let paper = ModelConfig::for_preset(reinbot_model::Preset::Paper);
     // language, state, 2 × (9 patches + CLS), [RTG], [ACTION], 2 × 9 [IMAGE].
     assert_eq!(paper.layout().tokens_per_step(), 1 + 1 + 20 + 1 + 1 + 18);
     assert_eq!(

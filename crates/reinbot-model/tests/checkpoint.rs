@@ -15,7 +15,7 @@ fn rtg_of(net: &reinbot_model::ReinboT, batch: &reinbot_model::TrainBatch) -> Ve
 #[test]
 fn a_saved_network_loads_back_bit_identical() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = ModelConfig::preset("tiny").unwrap();
+    let cfg = ModelConfig::for_preset(reinbot_model::Preset::Tiny);
     let device = Device::flex();
     let net = cfg.init(&device).unwrap();
     let stats = serde_json::json!({"state_mean": [0.5, 1.5]});
@@ -42,7 +42,7 @@ fn the_weights_file_is_standard_safetensors() {
     // The format: u64 header length, a JSON header of {name: {dtype, shape, data_offsets}},
     // then the raw little-endian data. Checked by hand, as Python's reader does.
     let dir = tempfile::tempdir().unwrap();
-    let cfg = ModelConfig::preset("tiny").unwrap();
+    let cfg = ModelConfig::for_preset(reinbot_model::Preset::Tiny);
     let device = Device::flex();
     let net = cfg.init(&device).unwrap();
     checkpoint::save(&net, &serde_json::Value::Null, &[], dir.path()).unwrap();
@@ -82,7 +82,7 @@ fn the_weights_file_is_standard_safetensors() {
 fn a_wrong_shape_or_missing_tensor_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let device = Device::flex();
-    let cfg = ModelConfig::preset("tiny").unwrap();
+    let cfg = ModelConfig::for_preset(reinbot_model::Preset::Tiny);
     let gr1 = cfg.clone().without_rtg();
     checkpoint::save(
         &gr1.init(&device).unwrap(),

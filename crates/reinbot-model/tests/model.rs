@@ -11,7 +11,7 @@ use reinbot_model::text::{LanguageInput, hash_words, words_batch};
 use reinbot_model::{ModelConfig, synthetic_batch};
 
 fn tiny() -> ModelConfig {
-    ModelConfig::preset("tiny").unwrap()
+    ModelConfig::for_preset(reinbot_model::Preset::Tiny)
 }
 
 #[test]

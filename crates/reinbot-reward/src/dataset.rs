@@ -19,15 +19,10 @@ use crate::reward::{
 };
 
 /// Columns the reward pass adds.
-pub const COMPONENTS: &str = "reward.components";
-pub const SUBGOAL_INDEX: &str = "reward.subgoal_index";
-pub const IS_SUBGOAL: &str = "reward.is_subgoal";
-pub const SPARSE: &str = "reward.sparse";
-pub const SUBGOAL_SPARSE: &str = "reward.subgoal_sparse";
-/// Dense return-to-go vector [g, g1, g2, g3, g4] under the recorded config.
-pub const RTG: &str = "rtg.dense_full";
-pub const RTG_SPARSE: &str = "rtg.sparse";
-pub const RTG_SUBGOAL_SPARSE: &str = "rtg.subgoal_sparse";
+pub use reinbot_core::columns::{
+    COMPONENTS, IS_SUBGOAL, RTG, RTG_SPARSE, RTG_SUBGOAL_SPARSE, SPARSE, SUBGOAL_INDEX,
+    SUBGOAL_SPARSE,
+};
 pub const CONFIG_FILE: &str = "reinbot_reward.json";
 
 #[derive(Debug, thiserror::Error)]
@@ -72,7 +67,7 @@ pub fn rewards_of(
     })?;
     // A state-only dataset (e.g. Meta-World without rendering) keeps r1's proprio term alone.
     let (states, actions) = (rows(state), rows(action));
-    let cameras: Vec<&[reinbot_sim::Image]> = ep.images.values().map(|v| v.as_slice()).collect();
+    let cameras: Vec<&[reinbot_core::Image]> = ep.images.values().map(|v| v.as_slice()).collect();
     let traj = Trajectory {
         states: &states,
         actions: &actions,
@@ -92,7 +87,7 @@ pub fn attach(ep: &mut Episode, r: &EpisodeRewards, cfg: &RewardConfig) {
     ep.columns.insert(
         COMPONENTS.into(),
         Column::F32 {
-            dim: 4,
+            dim: reinbot_core::RewardComponent::COUNT,
             values: r.components.iter().flatten().copied().collect(),
         },
     );
@@ -130,27 +125,20 @@ pub fn attach(ep: &mut Episode, r: &EpisodeRewards, cfg: &RewardConfig) {
             values: total,
         },
     );
-    ep.columns.insert(
-        RTG.into(),
-        Column::F32 {
-            dim: 5,
-            values: flat(rtg_for_mode(r, cfg, RewardMode::DenseFull)),
-        },
-    );
-    ep.columns.insert(
-        RTG_SPARSE.into(),
-        Column::F32 {
-            dim: 1,
-            values: flat(rtg_for_mode(r, cfg, RewardMode::Sparse)),
-        },
-    );
-    ep.columns.insert(
-        RTG_SUBGOAL_SPARSE.into(),
-        Column::F32 {
-            dim: 1,
-            values: flat(rtg_for_mode(r, cfg, RewardMode::SubgoalSparse)),
-        },
-    );
+    // One return-to-go column per reward mode (dense_single is dense_full's first value).
+    for mode in [
+        RewardMode::DenseFull,
+        RewardMode::Sparse,
+        RewardMode::SubgoalSparse,
+    ] {
+        ep.columns.insert(
+            mode.rtg_column().into(),
+            Column::F32 {
+                dim: mode.rtg_dim(),
+                values: flat(rtg_for_mode(r, cfg, mode)),
+            },
+        );
+    }
 }
 
 /// The reward config a dataset's rewards were computed with, when it has rewards.

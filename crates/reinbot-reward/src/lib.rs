@@ -1,6 +1,6 @@
 //! # reinbot-reward
 //!
-//! ReinboT's reward densification (paper §4.1, DESIGN.md §2).
+//! ReinboT's reward densification (paper §4.1, docs/DESIGN.md §2).
 
 pub mod dataset;
 pub mod metrics;

@@ -2,7 +2,7 @@
 //! (`structural_similarity(..., data_range=1, gaussian_weights=True, sigma=1.5,
 //! use_sample_covariance=False)`), on images scaled to [0, 1].
 
-use reinbot_sim::Image;
+use reinbot_core::Image;
 
 /// Mean squared difference over all H·W·3 values of the [0, 1] images.
 pub fn mse(a: &Image, b: &Image) -> f64 {

@@ -1,47 +1,13 @@
-//! Dense rewards r1–r4 and returns-to-go (paper §4.1, DESIGN.md §2), and the sparse
+//! Dense rewards r1–r4 and returns-to-go (paper §4.1, docs/DESIGN.md §2), and the sparse
 //! baselines of Table 1.
 
-use reinbot_sim::Image;
+use reinbot_core::vocab::{PerComponent, RewardComponent};
+pub use reinbot_core::{Image, RewardMode};
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::{SsimReference, mse};
 use crate::orb::{Descriptor, OrbConfig, detect_and_describe, orb_match_described};
 use crate::subgoal::{SubgoalConfig, detect, segment_of};
-
-/// Which return the policy is trained on (Table 1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RewardMode {
-    /// 1 on the last 3 steps of a successful trajectory.
-    Sparse,
-    /// Sparse plus 1 at every sub-goal step.
-    SubgoalSparse,
-    /// The weighted dense total, as a scalar return.
-    DenseSingle,
-    /// The dense total and each weighted component: a 5-vector return.
-    DenseFull,
-}
-
-impl RewardMode {
-    pub const ALL: [RewardMode; 4] = [
-        RewardMode::Sparse,
-        RewardMode::SubgoalSparse,
-        RewardMode::DenseSingle,
-        RewardMode::DenseFull,
-    ];
-    /// Length of the return vector in this mode.
-    pub fn rtg_dim(self) -> usize {
-        if self == RewardMode::DenseFull { 5 } else { 1 }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            RewardMode::Sparse => "sparse",
-            RewardMode::SubgoalSparse => "subgoal_sparse",
-            RewardMode::DenseSingle => "dense_single",
-            RewardMode::DenseFull => "dense_full",
-        }
-    }
-}
 
 /// How r4 is paid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -57,9 +23,9 @@ pub enum CompletionMode {
 #[serde(default, deny_unknown_fields)]
 pub struct RewardConfig {
     /// Weights of r1..r4 (paper: 0.1, 0.1, 0.01, 0.1).
-    pub weights: [f32; 4],
+    pub weights: PerComponent<f32>,
     /// Components left out ("w/o r_i" ablations): `false` drops r_i from the total.
-    pub use_components: [bool; 4],
+    pub use_components: PerComponent<bool>,
     pub completion: CompletionMode,
     /// Steps at the end of a successful episode that get the sparse reward (3).
     pub sparse_steps: usize,
@@ -75,7 +41,7 @@ impl Default for RewardConfig {
     fn default() -> Self {
         Self {
             weights: [0.1, 0.1, 0.01, 0.1],
-            use_components: [true; 4],
+            use_components: [true; RewardComponent::COUNT],
             completion: CompletionMode::EveryStep,
             sparse_steps: 3,
             length_normalize: 64.0,
@@ -104,7 +70,7 @@ pub struct Trajectory<'a> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeRewards {
     /// Raw components r1..r4 per step.
-    pub components: Vec<[f32; 4]>,
+    pub components: Vec<PerComponent<f32>>,
     /// Detected sub-goal steps (ascending, the last step included).
     pub subgoals: Vec<usize>,
     /// 1-based index of the segment each step belongs to.
@@ -259,7 +225,7 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
 }
 
 /// Weighted components with the ablation mask applied.
-pub fn weighted(components: &[[f32; 4]], cfg: &RewardConfig) -> Vec<[f32; 4]> {
+pub fn weighted(components: &[PerComponent<f32>], cfg: &RewardConfig) -> Vec<PerComponent<f32>> {
     components
         .iter()
         .map(|c| {
@@ -305,7 +271,8 @@ pub fn length_scale(n: usize, cfg: &RewardConfig) -> f32 {
     }
 }
 
-/// Per-step return-to-go vector for `mode`: `[g]` or, for dense_full, `[g, g1, g2, g3, g4]`.
+/// Per-step return-to-go vector for `mode`: `[g]` or, for dense_full, `[g, g1, …, gK]` (one
+/// per [`RewardComponent`]).
 pub fn rtg_for_mode(r: &EpisodeRewards, cfg: &RewardConfig, mode: RewardMode) -> Vec<Vec<f32>> {
     let n = r.components.len();
     let k = length_scale(n, cfg);
@@ -326,11 +293,16 @@ pub fn rtg_for_mode(r: &EpisodeRewards, cfg: &RewardConfig, mode: RewardMode) ->
             if mode == RewardMode::DenseSingle {
                 return g.into_iter().map(|x| vec![x]).collect();
             }
-            let parts: Vec<Vec<f32>> = (0..4)
-                .map(|i| return_to_go(&w.iter().map(|c| c[i] * k).collect::<Vec<_>>()))
+            let parts: Vec<Vec<f32>> = RewardComponent::ALL
+                .iter()
+                .map(|c| return_to_go(&w.iter().map(|w| w[c.index()] * k).collect::<Vec<_>>()))
                 .collect();
             (0..n)
-                .map(|t| vec![g[t], parts[0][t], parts[1][t], parts[2][t], parts[3][t]])
+                .map(|t| {
+                    std::iter::once(g[t])
+                        .chain(parts.iter().map(|p| p[t]))
+                        .collect()
+                })
                 .collect()
         }
     }

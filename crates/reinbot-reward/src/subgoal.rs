@@ -1,4 +1,4 @@
-//! Sub-goal (critical state) detection, the ARM / PerAct keyframe heuristic (DESIGN.md §2):
+//! Sub-goal (critical state) detection, the ARM / PerAct keyframe heuristic (docs/DESIGN.md §2):
 //! a step is critical when the gripper opens or closes, or when the arm comes to rest (all
 //! joint velocities ≈ 0, gripper steady around it, and no stop found in the last
 //! `stop_buffer` steps); the last step always is; keypoints closer than `min_gap` merge.

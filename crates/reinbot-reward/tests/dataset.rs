@@ -192,7 +192,7 @@ fn a_state_only_dataset_gets_proprio_rewards_and_one_without_proprio_is_refused_
     );
     ep.images.insert(
         "observation.images.static".into(),
-        vec![reinbot_sim::Image::new(8, 8); 3],
+        vec![reinbot_core::Image::new(8, 8); 3],
     );
     w.add(&ep).unwrap();
     w.finish().unwrap();

@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
+use reinbot_core::Image;
 use reinbot_reward::metrics::{mse, ssim};
 use reinbot_reward::orb::{OrbConfig, orb_match};
-use reinbot_sim::Image;
 use serde_json::Value;
 
 fn data() -> std::path::PathBuf {
@@ -12,7 +12,7 @@ fn data() -> std::path::PathBuf {
 }
 
 fn load(rel: &str) -> Image {
-    reinbot_data::image::decode_png(&std::fs::read(data().join(rel)).unwrap()).unwrap()
+    reinbot_core::image::decode_png(&std::fs::read(data().join(rel)).unwrap()).unwrap()
 }
 
 fn pairs() -> Vec<(Value, Image, Image)> {

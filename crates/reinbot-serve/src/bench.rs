@@ -6,9 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use burn::prelude::*;
+use reinbot_core::{ChunkExecution, Image};
 use reinbot_model::ModelConfig;
-use reinbot_sim::render::Image;
-use reinbot_train::Processor;
+use reinbot_model::NetworkPolicy;
 use rmpv::Value;
 use serde::Serialize;
 use tungstenite::Message;
@@ -35,14 +35,14 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 
 /// Measures `requests` round trips per client with `clients` clients at once.
 pub fn bench_latency(
-    preset: &str,
+    preset: reinbot_core::Preset,
     clients: usize,
     requests: usize,
 ) -> Result<LatencyBench, ServeError> {
-    let model = ModelConfig::named(preset)?;
+    let model = ModelConfig::for_preset(preset);
     let device = Device::flex();
     let net = model.init(&device)?;
-    let processor = Processor::identity(&model);
+    let processor = model.identity_processor();
     let keys = crate::default_keys(&model);
     let request = {
         let mut m: Vec<(Value, Value)> = model
@@ -64,11 +64,11 @@ pub fn bench_latency(
         pack(&Value::Map(m))
     };
     // Baseline: the same work without the network.
-    let mut policy = reinbot_eval::NetworkPolicy::new(
+    let mut policy = NetworkPolicy::new(
         net.clone(),
         processor.clone(),
         1,
-        reinbot_eval::ChunkExecution::First,
+        ChunkExecution::First,
         device.clone(),
     );
     policy.reset_slot(0, "open the drawer");
@@ -139,7 +139,7 @@ pub fn bench_latency(
     let p50 = percentile(&mut all, 0.5);
     let p99 = percentile(&mut all, 0.99);
     Ok(LatencyBench {
-        preset: preset.into(),
+        preset: preset.name().into(),
         clients,
         requests_per_client: requests,
         p50_ms: p50,

@@ -1,7 +1,7 @@
 //! # reinbot-serve
 //!
 //! `reinbot serve`: a trained policy behind openpi's websocket + msgpack-numpy protocol
-//! (DESIGN.md §6), so a real robot or another simulator can use it with the PyPI
+//! (docs/DESIGN.md §6), so a real robot or another simulator can use it with the PyPI
 //! `openpi-client`.
 
 pub mod bench;

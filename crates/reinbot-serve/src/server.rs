@@ -12,10 +12,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use burn::prelude::*;
-use reinbot_eval::{ChunkExecution, NetworkPolicy};
+use reinbot_core::{CameraRole, ChunkExecution, Image, Processor};
+use reinbot_model::NetworkPolicy;
 use reinbot_model::{ReinboT, checkpoint};
-use reinbot_sim::render::Image;
-use reinbot_train::Processor;
 use rmpv::Value;
 use tungstenite::handshake::server::{ErrorResponse, Request, Response};
 use tungstenite::protocol::WebSocketConfig;
@@ -61,12 +60,9 @@ pub fn default_keys(model: &reinbot_model::ModelConfig) -> KeyMap {
         cameras: model
             .cameras
             .iter()
-            .map(|c| {
-                if c.key.contains("gripper") || c.key.contains("wrist") {
-                    "observation/wrist_image".into()
-                } else {
-                    "observation/image".into()
-                }
+            .map(|c| match CameraRole::of_key(&c.key) {
+                CameraRole::Gripper => "observation/wrist_image".into(),
+                CameraRole::Static => "observation/image".into(),
             })
             .collect(),
         state: "observation/state".into(),
@@ -90,8 +86,7 @@ pub struct Server {
 impl Server {
     /// Loads the policy in `model` (a run or model directory) and binds `addr`.
     pub fn bind(addr: &str, model: &Path, cfg: ServeConfig) -> Result<Self, ServeError> {
-        let dir =
-            reinbot_train::run::model_dir(model).map_err(|e| ServeError::Load(e.to_string()))?;
+        let dir = checkpoint::model_dir(model)?;
         let device = Device::flex();
         let net = checkpoint::load(&dir, &device)?;
         let processor: Processor = serde_json::from_value(checkpoint::load_processor(&dir)?)
@@ -119,8 +114,8 @@ impl Server {
         let m = net.config();
         let metadata = Value::Map(vec![
             ("policy".into(), "reinbot".into()),
-            ("variant".into(), processor.variant.clone().into()),
-            ("preset".into(), m.preset.clone().into()),
+            ("variant".into(), processor.variant.name().into()),
+            ("preset".into(), m.preset.name().into()),
             ("action_dim".into(), (processor.action_dim as u64).into()),
             ("action_horizon".into(), (m.embodiment.chunk as u64).into()),
             ("history".into(), (m.backbone.history as u64).into()),

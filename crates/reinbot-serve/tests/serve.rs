@@ -11,7 +11,6 @@ use burn::prelude::*;
 use reinbot_model::ModelConfig;
 use reinbot_serve::numpy::{decode_array, encode_f32, encode_u8, field, pack, unpack};
 use reinbot_serve::{ServeConfig, Server};
-use reinbot_train::Processor;
 use rmpv::Value;
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket, stream::MaybeTlsStream};
@@ -19,10 +18,10 @@ use tungstenite::{Message, WebSocket, stream::MaybeTlsStream};
 type Ws = WebSocket<MaybeTlsStream<TcpStream>>;
 
 fn start(cfg: ServeConfig) -> (String, Arc<AtomicBool>) {
-    let model = ModelConfig::preset("tiny").unwrap();
+    let model = ModelConfig::for_preset(reinbot_model::Preset::Tiny);
     let device = Device::flex();
     let net = model.init(&device).unwrap();
-    let processor = Processor::identity(&model);
+    let processor = model.identity_processor();
     let server = Server::with_policy("127.0.0.1:0", net, processor, cfg).unwrap();
     let addr = server.local_addr().to_string();
     let stop = Arc::new(AtomicBool::new(false));

@@ -1,5 +1,6 @@
 //! Simulator configuration: a serde struct so it can live in a TOML file next to a dataset.
 
+use reinbot_core::Suite;
 use serde::{Deserialize, Serialize};
 
 /// Everything that shapes how the simulator behaves. `SimConfig::default()` is the setting
@@ -76,38 +77,28 @@ pub enum TableTexture {
 }
 
 impl Variation {
-    /// The named variation of an evaluation suite (`standard`, `background`, `distractors`,
-    /// `unseen_objects`; `unseen_instructions` changes language, not the scene).
-    pub fn for_suite(name: &str) -> Option<Self> {
+    /// The scene of an evaluation suite (`unseen_instructions` changes language, not the
+    /// scene).
+    pub fn for_suite(suite: Suite) -> Self {
         let base = Self::default();
-        match name {
-            "standard" | "unseen_instructions" => Some(base),
-            "background" => Some(Self {
+        match suite {
+            Suite::Standard | Suite::UnseenInstructions => base,
+            Suite::Background => Self {
                 table_color: [0.35, 0.45, 0.55],
                 table_texture: TableTexture::Checker,
                 ..base
-            }),
-            "distractors" => Some(Self {
+            },
+            Suite::Distractors => Self {
                 distractors: 3,
                 ..base
-            }),
-            "unseen_objects" => Some(Self {
+            },
+            Suite::UnseenObjects => Self {
                 unseen_objects: true,
                 ..base
-            }),
-            _ => None,
+            },
         }
     }
 }
-
-/// The evaluation suites `Variation::for_suite` knows.
-pub const SUITES: [&str; 5] = [
-    "standard",
-    "unseen_instructions",
-    "background",
-    "distractors",
-    "unseen_objects",
-];
 
 impl SimConfig {
     pub fn physics_dt(&self) -> f32 {

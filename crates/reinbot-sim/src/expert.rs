@@ -222,12 +222,289 @@ fn grasp_height(pos: Vec3, solid: &Solid) -> f32 {
     (pos.z - 0.5 * hz).max(WORKSPACE_MIN[2] + 0.002)
 }
 
+/// The drawer: hook behind the handle and pull, or push it shut.
+fn plan_drawer(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), SimError> {
+    use Task::*;
+    let d = state.drawer;
+    let x = DRAWER_ORIGIN[0];
+    let front = DRAWER_ORIGIN[1] - d + DRAWER_Y[0];
+    let bar_y = DRAWER_ORIGIN[1] - d + HANDLE_BAR_CENTER[1];
+    let bar_inner = bar_y + HANDLE_BAR_HALF[1];
+    let bar_outer = bar_y - HANDLE_BAR_HALF[1];
+    let z = 0.03;
+    p.gripper(false, Phase::Grasp);
+    if task == OpenDrawer {
+        let gap = (bar_inner + front) / 2.0;
+        p.go_yaw(Vec3::new(x, gap, 0.15), 0.0, Phase::Approach);
+        p.stop_at(Vec3::new(x, gap, z), Phase::PreGrasp);
+        let contact = gap - FINGER_HALF[1] - bar_inner;
+        let pull = contact + (DRAWER_TRAVEL - d - 0.004);
+        p.stop_at(Vec3::new(x, gap - pull, z), Phase::Manipulate);
+        p.go(Vec3::new(x, gap - pull, 0.15), Phase::Retreat);
+    } else {
+        let start = bar_outer - FINGER_HALF[1] - 0.02;
+        let closed_outer = DRAWER_ORIGIN[1] + HANDLE_BAR_CENTER[1] - HANDLE_BAR_HALF[1];
+        let end = closed_outer - FINGER_HALF[1] - 0.002;
+        p.go_yaw(Vec3::new(x, start, 0.15), 0.0, Phase::Approach);
+        p.stop_at(Vec3::new(x, start, z + 0.005), Phase::PreGrasp);
+        p.stop_at(Vec3::new(x, end, z + 0.005), Phase::Manipulate);
+        p.go(Vec3::new(x, end - 0.03, z + 0.005), Phase::Retreat);
+        p.go(Vec3::new(x, end - 0.03, 0.15), Phase::Retreat);
+    }
+    Ok(())
+}
+
+/// The sliding door: push its knob sideways.
+fn plan_slider(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), SimError> {
+    use Task::*;
+    let knob_x = SLIDER_ORIGIN[0] + state.slider + SLIDER_KNOB_OFFSET[0];
+    let knob_y = SLIDER_ORIGIN[1] + SLIDER_KNOB_OFFSET[1] - 0.003;
+    let contact = SLIDER_KNOB_HALF[0] + 2.0 * FINGER_HALF[0];
+    let dir = if task == MoveSliderLeft { -1.0 } else { 1.0 };
+    let start = knob_x - dir * (contact + 0.02);
+    let goal_pos = if dir < 0.0 {
+        0.003
+    } else {
+        SLIDER_TRAVEL - 0.003
+    };
+    let end = SLIDER_ORIGIN[0] + goal_pos - dir * contact;
+    let z = 0.035;
+    p.gripper(false, Phase::Grasp);
+    p.go_yaw(Vec3::new(start, knob_y, 0.16), 0.0, Phase::Approach);
+    p.stop_at(Vec3::new(start, knob_y, z), Phase::PreGrasp);
+    p.stop_at(Vec3::new(end, knob_y, z), Phase::Manipulate);
+    p.go(Vec3::new(end, knob_y, 0.16), Phase::Retreat);
+    Ok(())
+}
+
+/// The button: press it down.
+fn plan_button(p: &mut Planner) -> Result<(), SimError> {
+    let (x, y) = (BUTTON_BASE_CENTER[0], BUTTON_BASE_CENTER[1]);
+    let top = BUTTON_CAP_REST_Z + BUTTON_CAP_HALF[2];
+    p.gripper(false, Phase::Grasp);
+    p.go_yaw(Vec3::new(x, y, 0.12), 0.0, Phase::Approach);
+    p.go(Vec3::new(x, y, top + 0.02), Phase::PreGrasp);
+    p.stop_at(Vec3::new(x, y, top - 0.013), Phase::Manipulate);
+    p.go(Vec3::new(x, y, 0.12), Phase::Retreat);
+    Ok(())
+}
+
+/// The switch: push its knob along its slot.
+fn plan_switch(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), SimError> {
+    use Task::*;
+    let knob_x = SWITCH_ORIGIN[0] + state.switch;
+    let y = SWITCH_ORIGIN[1];
+    // Turned a quarter, the closed fingers are thin along x: FINGER_HALF[1] wide.
+    let contact = SWITCH_KNOB_HALF[0] + FINGER_HALF[1];
+    let dir = if task == TurnOnLightbulb { 1.0 } else { -1.0 };
+    let start = knob_x - dir * (contact + 0.008);
+    let goal_pos = if dir > 0.0 {
+        SWITCH_TRAVEL - 0.002
+    } else {
+        0.002
+    };
+    let end = SWITCH_ORIGIN[0] + goal_pos - dir * contact;
+    let z = 0.02;
+    p.gripper(false, Phase::Grasp);
+    p.go_yaw(Vec3::new(start, y, 0.16), FRAC_PI_2, Phase::Approach);
+    p.stop_at(Vec3::new(start, y, z), Phase::PreGrasp);
+    p.stop_at(Vec3::new(end, y, z), Phase::Manipulate);
+    p.go(Vec3::new(end, y, 0.16), Phase::Retreat);
+    Ok(())
+}
+
+/// Lift a block from the table.
+fn plan_lift(
+    p: &mut Planner,
+    state: &SceneState,
+    rng: &mut ChaCha8Rng,
+    b: BlockId,
+) -> Result<(), SimError> {
+    let pose = *state.block(b);
+    let solid = state.solids[b.index()];
+    pick(p, &pose, &solid, 0.0, rng, b)?;
+    p.go(Vec3::new(p.pos.x, p.pos.y, p.pos.z + 0.1), Phase::Lift);
+    Ok(())
+}
+
+/// Grasp a block, turn it a quarter and put it down.
+fn plan_rotate(
+    p: &mut Planner,
+    state: &SceneState,
+    task: Task,
+    rng: &mut ChaCha8Rng,
+    b: BlockId,
+) -> Result<(), SimError> {
+    use Task::*;
+    let pose = *state.block(b);
+    let solid = state.solids[b.index()];
+    let turn = if matches!(task, RotateBlockLeft(_)) {
+        1.0
+    } else {
+        -1.0
+    } * (FRAC_PI_2 + 0.1);
+    let yaw = pick(p, &pose, &solid, turn, rng, b)?;
+    let at = p.pos;
+    p.go(at + Vec3::Z * 0.012, Phase::Lift);
+    p.go_yaw(at + Vec3::Z * 0.012, yaw + turn, Phase::Manipulate);
+    p.stop_at(at + Vec3::Z * 0.004, Phase::Manipulate);
+    p.gripper(true, Phase::Release);
+    p.go(at + Vec3::Z * 0.08, Phase::Retreat);
+    Ok(())
+}
+
+/// Push a block sideways with the closed fingers.
+fn plan_push(
+    p: &mut Planner,
+    state: &SceneState,
+    task: Task,
+    rng: &mut ChaCha8Rng,
+    b: BlockId,
+) -> Result<(), SimError> {
+    use Task::*;
+    let pose = *state.block(b);
+    let solid = state.solids[b.index()];
+    let dir = if matches!(task, PushBlockLeft(_)) {
+        -1.0
+    } else {
+        1.0
+    };
+    let ex = solid.half_extent_along(pose.rot.inverse() * Vec3::X);
+    let start = pose.pos.x - dir * (ex + 2.0 * FINGER_HALF[0] + 0.025);
+    let z = solid.half_height().min(0.012);
+    p.gripper(false, Phase::Grasp);
+    p.travel(
+        Vec3::new(start, pose.pos.y, pose.pos.z + solid.half_height() + 0.06),
+        Phase::Approach,
+        rng,
+    );
+    p.go_yaw(p.pos, 0.0, Phase::Approach);
+    p.stop_at(Vec3::new(start, pose.pos.y, z), Phase::PreGrasp);
+    p.stop_at(
+        Vec3::new(start + dir * 0.17, pose.pos.y, z),
+        Phase::Manipulate,
+    );
+    p.go(
+        Vec3::new(start + dir * 0.17, pose.pos.y, 0.1),
+        Phase::Retreat,
+    );
+    Ok(())
+}
+
+/// Put the held block in the drawer, on the shelf or on another block.
+fn plan_place(
+    p: &mut Planner,
+    env: &Env,
+    state: &SceneState,
+    task: Task,
+    rng: &mut ChaCha8Rng,
+) -> Result<(), SimError> {
+    use Task::*;
+    // Where the held block's centre sits below the TCP and how far its bottom reaches.
+    let held_drop = |state: &SceneState| -> Option<f32> {
+        let b = state.grasped?;
+        let offset = env.held_offset()?;
+        let solid = state.solids[b.index()];
+        let ez = solid.half_extent_along(state.block(b).rot.inverse() * Vec3::Z);
+        Some(offset.z - ez)
+    };
+    let symbolic = state.symbolic();
+    let drop = held_drop(state).ok_or_else(|| SimError::NotApplicable {
+        task: task.name(),
+        why: "nothing is held".into(),
+    })?;
+    let (target, surface) = match task {
+        PlaceInDrawer => {
+            let [x, y] = drawer_place_point(state.drawer);
+            (
+                Vec3::new(x + rng.random_range(-0.03..=0.03), y, 0.0),
+                DRAWER_ORIGIN[2] + DRAWER_BOTTOM[1],
+            )
+        }
+        PlaceInSlider => {
+            let taken: Vec<[f32; 2]> = BlockId::ALL
+                .iter()
+                .filter(|b| state.on_shelf(**b))
+                .map(|b| [state.block(*b).pos.x, state.block(*b).pos.y])
+                .collect();
+            let mut best = (SHELF_PLACE_X[0], -1.0f32);
+            for _ in 0..20 {
+                let x = rng.random_range(SHELF_PLACE_X[0]..=SHELF_PLACE_X[1]);
+                let d = taken
+                    .iter()
+                    .map(|q| (q[0] - x).abs())
+                    .fold(f32::INFINITY, f32::min);
+                if d > best.1 {
+                    best = (x, d);
+                }
+            }
+            let y = (SHELF_PLACE_Y[0] + SHELF_PLACE_Y[1]) / 2.0;
+            (Vec3::new(best.0, y, 0.0), SHELF_TOP)
+        }
+        _ => {
+            let under = stack_target(&symbolic).ok_or_else(|| SimError::NotApplicable {
+                task: task.name(),
+                why: "no free block to stack on".into(),
+            })?;
+            let u = state.block(under);
+            (
+                Vec3::new(u.pos.x, u.pos.y, 0.0),
+                u.pos.z + state.solids[under.index()].half_height(),
+            )
+        }
+    };
+    let safe = SAFE_Z.max(surface + 0.1);
+    let place_z = surface + 0.006 - drop;
+    p.go(Vec3::new(p.pos.x, p.pos.y, safe), Phase::Lift);
+    p.travel(Vec3::new(target.x, target.y, safe), Phase::Transport, rng);
+    p.go(
+        Vec3::new(target.x, target.y, place_z + 0.03),
+        Phase::Transport,
+    );
+    p.go(Vec3::new(target.x, target.y, place_z), Phase::Transport);
+    p.gripper(true, Phase::Release);
+    p.go(Vec3::new(target.x, target.y, safe), Phase::Retreat);
+    Ok(())
+}
+
+/// Take the top block off a stack and put it on the table.
+fn plan_unstack(
+    p: &mut Planner,
+    state: &SceneState,
+    task: Task,
+    rng: &mut ChaCha8Rng,
+) -> Result<(), SimError> {
+    let symbolic = state.symbolic();
+    let top = unstack_top(&symbolic).ok_or_else(|| SimError::NotApplicable {
+        task: task.name(),
+        why: "no stack".into(),
+    })?;
+    let pose = *state.block(top);
+    let solid = state.solids[top.index()];
+    let grasp_z = grasp_height(pose.pos, &solid);
+    pick(p, &pose, &solid, 0.0, rng, top)?;
+    let above = Vec3::new(p.pos.x, p.pos.y, pose.pos.z + 0.08);
+    p.go(above, Phase::Lift);
+    let taken: Vec<[f32; 2]> = BlockId::ALL
+        .iter()
+        .filter(|b| **b != top)
+        .map(|b| [state.block(*b).pos.x, state.block(*b).pos.y])
+        .collect();
+    let spot = free_spot(rng, &taken, BLOCK_MIN_SPACING);
+    let put_z = solid.half_height() + 0.004 - (pose.pos.z - grasp_z);
+    p.travel(Vec3::new(spot[0], spot[1], above.z), Phase::Transport, rng);
+    p.go(Vec3::new(spot[0], spot[1], put_z + 0.02), Phase::Transport);
+    p.go(Vec3::new(spot[0], spot[1], put_z), Phase::Transport);
+    p.gripper(true, Phase::Release);
+    p.go(Vec3::new(spot[0], spot[1], put_z + 0.08), Phase::Retreat);
+    Ok(())
+}
+
 impl Expert {
     /// Plans `task` from the environment's current scene.
     pub fn plan(task: Task, env: &Env, style: ExpertStyle, seed: u64) -> Result<Expert, SimError> {
         let state = env.state();
-        let symbolic = state.symbolic();
-        if let Some(why) = task.precondition_failure(&symbolic) {
+        if let Some(why) = task.precondition_failure(&state.symbolic()) {
             return Err(SimError::NotApplicable {
                 task: task.name(),
                 why: why.into(),
@@ -241,14 +518,6 @@ impl Expert {
             open: env.gripper_width() > 0.001 && state.grasped.is_none(),
             style,
         };
-        // Where the held block's centre sits below the TCP and how far its bottom reaches.
-        let held_drop = |state: &SceneState| -> Option<f32> {
-            let b = state.grasped?;
-            let offset = env.held_offset()?;
-            let solid = state.solids[b.index()];
-            let ez = solid.half_extent_along(state.block(b).rot.inverse() * Vec3::Z);
-            Some(offset.z - ez)
-        };
         // A task that ended on success may leave the hand low among things, or open around a
         // block it just let go of: rise clear first, before the gripper changes.
         let near_block = state
@@ -261,222 +530,19 @@ impl Expert {
         }
         use Task::*;
         match task {
-            OpenDrawer | CloseDrawer => {
-                let d = state.drawer;
-                let x = DRAWER_ORIGIN[0];
-                let front = DRAWER_ORIGIN[1] - d + DRAWER_Y[0];
-                let bar_y = DRAWER_ORIGIN[1] - d + HANDLE_BAR_CENTER[1];
-                let bar_inner = bar_y + HANDLE_BAR_HALF[1];
-                let bar_outer = bar_y - HANDLE_BAR_HALF[1];
-                let z = 0.03;
-                p.gripper(false, Phase::Grasp);
-                if task == OpenDrawer {
-                    let gap = (bar_inner + front) / 2.0;
-                    p.go_yaw(Vec3::new(x, gap, 0.15), 0.0, Phase::Approach);
-                    p.stop_at(Vec3::new(x, gap, z), Phase::PreGrasp);
-                    let contact = gap - FINGER_HALF[1] - bar_inner;
-                    let pull = contact + (DRAWER_TRAVEL - d - 0.004);
-                    p.stop_at(Vec3::new(x, gap - pull, z), Phase::Manipulate);
-                    p.go(Vec3::new(x, gap - pull, 0.15), Phase::Retreat);
-                } else {
-                    let start = bar_outer - FINGER_HALF[1] - 0.02;
-                    let closed_outer = DRAWER_ORIGIN[1] + HANDLE_BAR_CENTER[1] - HANDLE_BAR_HALF[1];
-                    let end = closed_outer - FINGER_HALF[1] - 0.002;
-                    p.go_yaw(Vec3::new(x, start, 0.15), 0.0, Phase::Approach);
-                    p.stop_at(Vec3::new(x, start, z + 0.005), Phase::PreGrasp);
-                    p.stop_at(Vec3::new(x, end, z + 0.005), Phase::Manipulate);
-                    p.go(Vec3::new(x, end - 0.03, z + 0.005), Phase::Retreat);
-                    p.go(Vec3::new(x, end - 0.03, 0.15), Phase::Retreat);
-                }
-            }
-            MoveSliderLeft | MoveSliderRight => {
-                let knob_x = SLIDER_ORIGIN[0] + state.slider + SLIDER_KNOB_OFFSET[0];
-                let knob_y = SLIDER_ORIGIN[1] + SLIDER_KNOB_OFFSET[1] - 0.003;
-                let contact = SLIDER_KNOB_HALF[0] + 2.0 * FINGER_HALF[0];
-                let dir = if task == MoveSliderLeft { -1.0 } else { 1.0 };
-                let start = knob_x - dir * (contact + 0.02);
-                let goal_pos = if dir < 0.0 {
-                    0.003
-                } else {
-                    SLIDER_TRAVEL - 0.003
-                };
-                let end = SLIDER_ORIGIN[0] + goal_pos - dir * contact;
-                let z = 0.035;
-                p.gripper(false, Phase::Grasp);
-                p.go_yaw(Vec3::new(start, knob_y, 0.16), 0.0, Phase::Approach);
-                p.stop_at(Vec3::new(start, knob_y, z), Phase::PreGrasp);
-                p.stop_at(Vec3::new(end, knob_y, z), Phase::Manipulate);
-                p.go(Vec3::new(end, knob_y, 0.16), Phase::Retreat);
-            }
-            TurnOnLed | TurnOffLed => {
-                let (x, y) = (BUTTON_BASE_CENTER[0], BUTTON_BASE_CENTER[1]);
-                let top = BUTTON_CAP_REST_Z + BUTTON_CAP_HALF[2];
-                p.gripper(false, Phase::Grasp);
-                p.go_yaw(Vec3::new(x, y, 0.12), 0.0, Phase::Approach);
-                p.go(Vec3::new(x, y, top + 0.02), Phase::PreGrasp);
-                p.stop_at(Vec3::new(x, y, top - 0.013), Phase::Manipulate);
-                p.go(Vec3::new(x, y, 0.12), Phase::Retreat);
-            }
-            TurnOnLightbulb | TurnOffLightbulb => {
-                let knob_x = SWITCH_ORIGIN[0] + state.switch;
-                let y = SWITCH_ORIGIN[1];
-                // Turned a quarter, the closed fingers are thin along x: FINGER_HALF[1] wide.
-                let contact = SWITCH_KNOB_HALF[0] + FINGER_HALF[1];
-                let dir = if task == TurnOnLightbulb { 1.0 } else { -1.0 };
-                let start = knob_x - dir * (contact + 0.008);
-                let goal_pos = if dir > 0.0 {
-                    SWITCH_TRAVEL - 0.002
-                } else {
-                    0.002
-                };
-                let end = SWITCH_ORIGIN[0] + goal_pos - dir * contact;
-                let z = 0.02;
-                p.gripper(false, Phase::Grasp);
-                p.go_yaw(Vec3::new(start, y, 0.16), FRAC_PI_2, Phase::Approach);
-                p.stop_at(Vec3::new(start, y, z), Phase::PreGrasp);
-                p.stop_at(Vec3::new(end, y, z), Phase::Manipulate);
-                p.go(Vec3::new(end, y, 0.16), Phase::Retreat);
-            }
-            LiftBlockTable(b) => {
-                let pose = *state.block(b);
-                let solid = state.solids[b.index()];
-                pick(&mut p, &pose, &solid, 0.0, &mut rng, b)?;
-                p.go(Vec3::new(p.pos.x, p.pos.y, p.pos.z + 0.1), Phase::Lift);
-            }
+            OpenDrawer | CloseDrawer => plan_drawer(&mut p, &state, task)?,
+            MoveSliderLeft | MoveSliderRight => plan_slider(&mut p, &state, task)?,
+            TurnOnLed | TurnOffLed => plan_button(&mut p)?,
+            TurnOnLightbulb | TurnOffLightbulb => plan_switch(&mut p, &state, task)?,
+            LiftBlockTable(b) => plan_lift(&mut p, &state, &mut rng, b)?,
             RotateBlockLeft(b) | RotateBlockRight(b) => {
-                let pose = *state.block(b);
-                let solid = state.solids[b.index()];
-                let turn = if matches!(task, RotateBlockLeft(_)) {
-                    1.0
-                } else {
-                    -1.0
-                } * (FRAC_PI_2 + 0.1);
-                let yaw = pick(&mut p, &pose, &solid, turn, &mut rng, b)?;
-                let at = p.pos;
-                p.go(at + Vec3::Z * 0.012, Phase::Lift);
-                p.go_yaw(at + Vec3::Z * 0.012, yaw + turn, Phase::Manipulate);
-                p.stop_at(at + Vec3::Z * 0.004, Phase::Manipulate);
-                p.gripper(true, Phase::Release);
-                p.go(at + Vec3::Z * 0.08, Phase::Retreat);
+                plan_rotate(&mut p, &state, task, &mut rng, b)?
             }
-            PushBlockLeft(b) | PushBlockRight(b) => {
-                let pose = *state.block(b);
-                let solid = state.solids[b.index()];
-                let dir = if matches!(task, PushBlockLeft(_)) {
-                    -1.0
-                } else {
-                    1.0
-                };
-                let ex = solid.half_extent_along(pose.rot.inverse() * Vec3::X);
-                let start = pose.pos.x - dir * (ex + 2.0 * FINGER_HALF[0] + 0.025);
-                let z = solid.half_height().min(0.012);
-                p.gripper(false, Phase::Grasp);
-                p.travel(
-                    Vec3::new(start, pose.pos.y, pose.pos.z + solid.half_height() + 0.06),
-                    Phase::Approach,
-                    &mut rng,
-                );
-                p.go_yaw(p.pos, 0.0, Phase::Approach);
-                p.stop_at(Vec3::new(start, pose.pos.y, z), Phase::PreGrasp);
-                p.stop_at(
-                    Vec3::new(start + dir * 0.17, pose.pos.y, z),
-                    Phase::Manipulate,
-                );
-                p.go(
-                    Vec3::new(start + dir * 0.17, pose.pos.y, 0.1),
-                    Phase::Retreat,
-                );
-            }
+            PushBlockLeft(b) | PushBlockRight(b) => plan_push(&mut p, &state, task, &mut rng, b)?,
             PlaceInDrawer | PlaceInSlider | StackBlock => {
-                let drop = held_drop(&state).ok_or_else(|| SimError::NotApplicable {
-                    task: task.name(),
-                    why: "nothing is held".into(),
-                })?;
-                let (target, surface) = match task {
-                    PlaceInDrawer => {
-                        let [x, y] = drawer_place_point(state.drawer);
-                        (
-                            Vec3::new(x + rng.random_range(-0.03..=0.03), y, 0.0),
-                            DRAWER_ORIGIN[2] + DRAWER_BOTTOM[1],
-                        )
-                    }
-                    PlaceInSlider => {
-                        let taken: Vec<[f32; 2]> = BlockId::ALL
-                            .iter()
-                            .filter(|b| state.on_shelf(**b))
-                            .map(|b| [state.block(*b).pos.x, state.block(*b).pos.y])
-                            .collect();
-                        let mut best = (SHELF_PLACE_X[0], -1.0f32);
-                        for _ in 0..20 {
-                            let x = rng.random_range(SHELF_PLACE_X[0]..=SHELF_PLACE_X[1]);
-                            let d = taken
-                                .iter()
-                                .map(|q| (q[0] - x).abs())
-                                .fold(f32::INFINITY, f32::min);
-                            if d > best.1 {
-                                best = (x, d);
-                            }
-                        }
-                        let y = (SHELF_PLACE_Y[0] + SHELF_PLACE_Y[1]) / 2.0;
-                        (Vec3::new(best.0, y, 0.0), SHELF_TOP)
-                    }
-                    _ => {
-                        let under =
-                            stack_target(&symbolic).ok_or_else(|| SimError::NotApplicable {
-                                task: task.name(),
-                                why: "no free block to stack on".into(),
-                            })?;
-                        let u = state.block(under);
-                        (
-                            Vec3::new(u.pos.x, u.pos.y, 0.0),
-                            u.pos.z + state.solids[under.index()].half_height(),
-                        )
-                    }
-                };
-                let safe = SAFE_Z.max(surface + 0.1);
-                let place_z = surface + 0.006 - drop;
-                p.go(Vec3::new(p.pos.x, p.pos.y, safe), Phase::Lift);
-                p.travel(
-                    Vec3::new(target.x, target.y, safe),
-                    Phase::Transport,
-                    &mut rng,
-                );
-                p.go(
-                    Vec3::new(target.x, target.y, place_z + 0.03),
-                    Phase::Transport,
-                );
-                p.go(Vec3::new(target.x, target.y, place_z), Phase::Transport);
-                p.gripper(true, Phase::Release);
-                p.go(Vec3::new(target.x, target.y, safe), Phase::Retreat);
+                plan_place(&mut p, env, &state, task, &mut rng)?
             }
-            UnstackBlock => {
-                let top = unstack_top(&symbolic).ok_or_else(|| SimError::NotApplicable {
-                    task: task.name(),
-                    why: "no stack".into(),
-                })?;
-                let pose = *state.block(top);
-                let solid = state.solids[top.index()];
-                let grasp_z = grasp_height(pose.pos, &solid);
-                pick(&mut p, &pose, &solid, 0.0, &mut rng, top)?;
-                let above = Vec3::new(p.pos.x, p.pos.y, pose.pos.z + 0.08);
-                p.go(above, Phase::Lift);
-                let taken: Vec<[f32; 2]> = BlockId::ALL
-                    .iter()
-                    .filter(|b| **b != top)
-                    .map(|b| [state.block(*b).pos.x, state.block(*b).pos.y])
-                    .collect();
-                let spot = free_spot(&mut rng, &taken, BLOCK_MIN_SPACING);
-                let put_z = solid.half_height() + 0.004 - (pose.pos.z - grasp_z);
-                p.travel(
-                    Vec3::new(spot[0], spot[1], above.z),
-                    Phase::Transport,
-                    &mut rng,
-                );
-                p.go(Vec3::new(spot[0], spot[1], put_z + 0.02), Phase::Transport);
-                p.go(Vec3::new(spot[0], spot[1], put_z), Phase::Transport);
-                p.gripper(true, Phase::Release);
-                p.go(Vec3::new(spot[0], spot[1], put_z + 0.08), Phase::Retreat);
-            }
+            UnstackBlock => plan_unstack(&mut p, &state, task, &mut rng)?,
         }
         let cfg = env.config();
         Ok(Expert {

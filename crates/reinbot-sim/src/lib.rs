@@ -30,7 +30,6 @@ pub mod chain;
 pub mod config;
 pub mod env;
 pub mod expert;
-pub mod image_io;
 pub mod layout;
 pub mod render;
 pub mod report;
@@ -40,10 +39,11 @@ pub mod tasks;
 pub mod vec_env;
 
 pub use chain::{ChainSampler, sample_chain};
-pub use config::{SUITES, SimConfig, TableTexture, Variation};
+pub use config::{SimConfig, TableTexture, Variation};
 pub use env::{ACTION_DIM, Env, Observation, ROBOT_OBS_DIM, SCENE_OBS_DIM};
 pub use expert::{Expert, ExpertEpisode, ExpertStyle, Phase, PhaseBoundary, prepare, run_expert};
-pub use render::Image;
+pub use reinbot_core::Image;
+pub use reinbot_core::Suite;
 pub use scene::BlockId;
 pub use state::{InitialState, Place, SceneState, Symbolic};
 pub use tasks::Task;
@@ -69,11 +69,4 @@ pub enum SimError {
     BatchSize { envs: usize, actions: usize },
     #[error("could not start {threads} worker threads: {message}")]
     ThreadPool { threads: usize, message: String },
-    #[error("writing {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("encoding {path}: {message}")]
-    Encode { path: String, message: String },
 }

@@ -5,28 +5,7 @@ use crate::config::TableTexture;
 use crate::scene::{Paint, Part, Quat, Solid, Vec3};
 use rapier3d::math::Pose;
 
-/// An RGB image, row-major, 3 bytes per pixel.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Image {
-    pub width: u32,
-    pub height: u32,
-    pub data: Vec<u8>,
-}
-
-impl Image {
-    pub fn new(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![0; (width * height * 3) as usize],
-        }
-    }
-
-    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
-        let i = ((y * self.width + x) * 3) as usize;
-        [self.data[i], self.data[i + 1], self.data[i + 2]]
-    }
-}
+pub use reinbot_core::Image;
 
 /// A pinhole camera: where it is, where it looks, its vertical field of view.
 #[derive(Debug, Clone, Copy)]

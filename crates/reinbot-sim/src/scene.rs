@@ -163,158 +163,182 @@ pub fn block_look(id: BlockId, unseen: bool) -> (Solid, [f32; 3]) {
     }
 }
 
-impl Scene {
-    /// Builds the scene with everything at a neutral place; `Env::reset` positions it.
-    pub fn build(variation: &Variation, physics_dt: f32) -> Scene {
-        let mut world = PhysicsWorld::new();
-        world.gravity = Vec3::new(0.0, 0.0, -9.81);
-        world.integration_parameters.dt = physics_dt;
-        let mut parts = Vec::new();
-        let static_groups =
-            InteractionGroups::new(GROUP_STATIC, Group::ALL, InteractionTestMode::And);
+/// A movable object (a block or a distractor) on the table at `at`, drawn in `paint`.
+fn add_object(
+    world: &mut PhysicsWorld,
+    parts: &mut Vec<Part>,
+    solid: Solid,
+    at: Vec3,
+    paint: Paint,
+    ccd: bool,
+) -> RigidBodyHandle {
+    let object_groups = InteractionGroups::new(GROUP_OBJECT, Group::ALL, InteractionTestMode::And);
+    let body = world.insert_body(
+        RigidBodyBuilder::dynamic()
+            .can_sleep(false)
+            .translation(at)
+            .ccd_enabled(ccd),
+    );
+    world.insert_collider(
+        solid
+            .collider()
+            .density(BLOCK_DENSITY)
+            .friction(0.7)
+            .collision_groups(object_groups),
+        Some(body),
+    );
+    parts.push(Part {
+        body: Some(body),
+        local: Pose::IDENTITY,
+        solid,
+        paint,
+    });
+    body
+}
 
-        // Fixed geometry: table, cabinet, drawer housing, button base, switch track.
-        let fixed = world.insert_body(RigidBodyBuilder::fixed());
-        let add_fixed = |world: &mut PhysicsWorld,
-                         parts: &mut Vec<Part>,
-                         center: [f32; 3],
-                         half: [f32; 3],
-                         paint: Paint| {
-            let collider = ColliderBuilder::cuboid(half[0], half[1], half[2])
-                .translation(v3(center))
-                .friction(0.6)
-                .collision_groups(static_groups);
-            world.insert_collider(collider, Some(fixed));
-            parts.push(Part {
-                body: None,
-                local: Pose::from_translation(v3(center)),
-                solid: cuboid(half),
-                paint,
-            });
-        };
-        let wood = Paint::Flat([0.55, 0.4, 0.28]);
-        let grey = Paint::Flat([0.45, 0.45, 0.48]);
+/// Fixed geometry (table, cabinet, drawer housing, button base, switch track, LED) and what
+/// is drawn only (bulb, its post, a back wall); returns the fixed body.
+fn build_fixed(
+    world: &mut PhysicsWorld,
+    parts: &mut Vec<Part>,
+    variation: &Variation,
+) -> RigidBodyHandle {
+    let static_groups = InteractionGroups::new(GROUP_STATIC, Group::ALL, InteractionTestMode::And);
+
+    // Fixed geometry: table, cabinet, drawer housing, button base, switch track.
+    let fixed = world.insert_body(RigidBodyBuilder::fixed());
+    let add_fixed = |world: &mut PhysicsWorld,
+                     parts: &mut Vec<Part>,
+                     center: [f32; 3],
+                     half: [f32; 3],
+                     paint: Paint| {
+        let collider = ColliderBuilder::cuboid(half[0], half[1], half[2])
+            .translation(v3(center))
+            .friction(0.6)
+            .collision_groups(static_groups);
+        world.insert_collider(collider, Some(fixed));
+        parts.push(Part {
+            body: None,
+            local: Pose::from_translation(v3(center)),
+            solid: cuboid(half),
+            paint,
+        });
+    };
+    let wood = Paint::Flat([0.55, 0.4, 0.28]);
+    let grey = Paint::Flat([0.45, 0.45, 0.48]);
+    add_fixed(
+        world,
+        parts,
+        [0.0, 0.0, -TABLE_THICKNESS / 2.0],
+        [TABLE_HALF[0], TABLE_HALF[1], TABLE_THICKNESS / 2.0],
+        Paint::Table(variation.table_color, variation.table_texture),
+    );
+    add_fixed(world, parts, CABINET_CENTER, CABINET_HALF, wood);
+    let hx = (HOUSING_X[0] + HOUSING_X[1]) / 2.0;
+    let hy = (HOUSING_Y[0] + HOUSING_Y[1]) / 2.0;
+    let half_x = (HOUSING_X[1] - HOUSING_X[0]) / 2.0;
+    let half_y = (HOUSING_Y[1] - HOUSING_Y[0]) / 2.0;
+    let top_half = (HOUSING_TOP[1] - HOUSING_TOP[0]) / 2.0;
+    add_fixed(
+        world,
+        parts,
+        [hx, hy, (HOUSING_TOP[0] + HOUSING_TOP[1]) / 2.0],
+        [half_x, half_y, top_half],
+        wood,
+    );
+    for x in [HOUSING_X[0] + WALL, HOUSING_X[1] - WALL] {
         add_fixed(
-            &mut world,
-            &mut parts,
-            [0.0, 0.0, -TABLE_THICKNESS / 2.0],
-            [TABLE_HALF[0], TABLE_HALF[1], TABLE_THICKNESS / 2.0],
-            Paint::Table(variation.table_color, variation.table_texture),
-        );
-        add_fixed(&mut world, &mut parts, CABINET_CENTER, CABINET_HALF, wood);
-        let hx = (HOUSING_X[0] + HOUSING_X[1]) / 2.0;
-        let hy = (HOUSING_Y[0] + HOUSING_Y[1]) / 2.0;
-        let half_x = (HOUSING_X[1] - HOUSING_X[0]) / 2.0;
-        let half_y = (HOUSING_Y[1] - HOUSING_Y[0]) / 2.0;
-        let top_half = (HOUSING_TOP[1] - HOUSING_TOP[0]) / 2.0;
-        add_fixed(
-            &mut world,
-            &mut parts,
-            [hx, hy, (HOUSING_TOP[0] + HOUSING_TOP[1]) / 2.0],
-            [half_x, half_y, top_half],
+            world,
+            parts,
+            [x, hy, HOUSING_TOP[0] / 2.0],
+            [WALL, half_y, HOUSING_TOP[0] / 2.0],
             wood,
         );
-        for x in [HOUSING_X[0] + WALL, HOUSING_X[1] - WALL] {
-            add_fixed(
-                &mut world,
-                &mut parts,
-                [x, hy, HOUSING_TOP[0] / 2.0],
-                [WALL, half_y, HOUSING_TOP[0] / 2.0],
-                wood,
-            );
-        }
-        add_fixed(
-            &mut world,
-            &mut parts,
-            [hx, HOUSING_Y[1] - WALL, HOUSING_TOP[0] / 2.0],
-            [half_x, WALL, HOUSING_TOP[0] / 2.0],
-            wood,
-        );
-        add_fixed(
-            &mut world,
-            &mut parts,
-            BUTTON_BASE_CENTER,
-            BUTTON_BASE_HALF,
-            grey,
-        );
-        add_fixed(
-            &mut world,
-            &mut parts,
-            SWITCH_BASE_CENTER,
-            SWITCH_BASE_HALF,
-            grey,
-        );
-        add_fixed(&mut world, &mut parts, LED_CENTER, LED_HALF, Paint::Led);
-        // The bulb is drawn only (no collider): it sits on a post out of the arm's way.
-        parts.push(Part {
-            body: None,
-            local: Pose::from_translation(v3(BULB_CENTER)),
-            solid: Solid::Cylinder {
-                radius: BULB_RADIUS,
-                half_height: BULB_RADIUS,
-            },
-            paint: Paint::Bulb,
-        });
-        parts.push(Part {
-            body: None,
-            local: Pose::from_translation(Vec3::new(
-                BULB_CENTER[0],
-                BULB_CENTER[1],
-                BULB_CENTER[2] / 2.0 - BULB_RADIUS / 2.0,
-            )),
-            solid: cuboid([0.004, 0.004, BULB_CENTER[2] / 2.0 - BULB_RADIUS / 2.0]),
-            paint: grey,
-        });
-        // A back wall, drawn only, so the static camera sees a background.
-        parts.push(Part {
-            body: None,
-            local: Pose::from_translation(Vec3::new(0.0, 0.6, 0.2)),
-            solid: cuboid([1.5, 0.01, 0.6]),
-            paint: Paint::Flat([0.8, 0.82, 0.85]),
-        });
+    }
+    add_fixed(
+        world,
+        parts,
+        [hx, HOUSING_Y[1] - WALL, HOUSING_TOP[0] / 2.0],
+        [half_x, WALL, HOUSING_TOP[0] / 2.0],
+        wood,
+    );
+    add_fixed(world, parts, BUTTON_BASE_CENTER, BUTTON_BASE_HALF, grey);
+    add_fixed(world, parts, SWITCH_BASE_CENTER, SWITCH_BASE_HALF, grey);
+    add_fixed(world, parts, LED_CENTER, LED_HALF, Paint::Led);
+    // The bulb is drawn only (no collider): it sits on a post out of the arm's way.
+    parts.push(Part {
+        body: None,
+        local: Pose::from_translation(v3(BULB_CENTER)),
+        solid: Solid::Cylinder {
+            radius: BULB_RADIUS,
+            half_height: BULB_RADIUS,
+        },
+        paint: Paint::Bulb,
+    });
+    parts.push(Part {
+        body: None,
+        local: Pose::from_translation(Vec3::new(
+            BULB_CENTER[0],
+            BULB_CENTER[1],
+            BULB_CENTER[2] / 2.0 - BULB_RADIUS / 2.0,
+        )),
+        solid: cuboid([0.004, 0.004, BULB_CENTER[2] / 2.0 - BULB_RADIUS / 2.0]),
+        paint: grey,
+    });
+    // A back wall, drawn only, so the static camera sees a background.
+    parts.push(Part {
+        body: None,
+        local: Pose::from_translation(Vec3::new(0.0, 0.6, 0.2)),
+        solid: cuboid([1.5, 0.01, 0.6]),
+        paint: Paint::Flat([0.8, 0.82, 0.85]),
+    });
 
-        let furniture = build_furniture(&mut world, &mut parts, fixed);
+    fixed
+}
 
-        // Blocks.
-        let object_groups =
-            InteractionGroups::new(GROUP_OBJECT, Group::ALL, InteractionTestMode::And);
-        let mut blocks = Vec::new();
-        let mut block_solids = Vec::new();
-        for (i, id) in BlockId::ALL.into_iter().enumerate() {
-            let (solid, color) = block_look(id, variation.unseen_objects);
-            let body = world.insert_body(
-                RigidBodyBuilder::dynamic()
-                    .can_sleep(false)
-                    .translation(Vec3::new(-0.3 + 0.15 * i as f32, -0.1, solid.half_height()))
-                    .ccd_enabled(true),
-            );
-            world.insert_collider(
-                solid
-                    .collider()
-                    .density(BLOCK_DENSITY)
-                    .friction(0.7)
-                    .collision_groups(object_groups),
-                Some(body),
-            );
-            parts.push(Part {
-                body: Some(body),
-                local: Pose::IDENTITY,
-                solid,
-                paint: Paint::Flat(color),
-            });
-            blocks.push(body);
-            block_solids.push(solid);
-        }
-        let mut distractors = Vec::new();
-        let distractor_colors = [
-            [0.2, 0.7, 0.25],
-            [0.95, 0.85, 0.2],
-            [0.3, 0.3, 0.3],
-            [0.6, 0.4, 0.9],
-            [0.1, 0.8, 0.8],
-            [0.9, 0.5, 0.1],
-        ];
-        for i in 0..variation.distractors as usize {
+/// The three blocks at neutral places, and their shapes.
+fn build_blocks(
+    world: &mut PhysicsWorld,
+    parts: &mut Vec<Part>,
+    unseen_objects: bool,
+) -> ([RigidBodyHandle; 3], [Solid; 3]) {
+    let mut blocks = Vec::new();
+    let mut block_solids = Vec::new();
+    for (i, id) in BlockId::ALL.into_iter().enumerate() {
+        let (solid, color) = block_look(id, unseen_objects);
+        let at = Vec3::new(-0.3 + 0.15 * i as f32, -0.1, solid.half_height());
+        blocks.push(add_object(
+            world,
+            parts,
+            solid,
+            at,
+            Paint::Flat(color),
+            true,
+        ));
+        block_solids.push(solid);
+    }
+    (
+        [blocks[0], blocks[1], blocks[2]],
+        [block_solids[0], block_solids[1], block_solids[2]],
+    )
+}
+
+/// `n` distractor objects (alternating cylinders and boxes) for the distractors suite.
+fn build_distractors(
+    world: &mut PhysicsWorld,
+    parts: &mut Vec<Part>,
+    n: usize,
+) -> Vec<(RigidBodyHandle, Solid)> {
+    let colors = [
+        [0.2, 0.7, 0.25],
+        [0.95, 0.85, 0.2],
+        [0.3, 0.3, 0.3],
+        [0.6, 0.4, 0.9],
+        [0.1, 0.8, 0.8],
+        [0.9, 0.5, 0.1],
+    ];
+    (0..n)
+        .map(|i| {
             let solid = if i % 2 == 0 {
                 Solid::Cylinder {
                     radius: 0.018,
@@ -323,85 +347,84 @@ impl Scene {
             } else {
                 cuboid([0.015, 0.03, 0.015])
             };
-            let body = world.insert_body(
-                RigidBodyBuilder::dynamic()
-                    .can_sleep(false)
-                    .translation(Vec3::new(0.0, -0.3 + 0.05 * i as f32, solid.half_height())),
-            );
-            world.insert_collider(
-                solid
-                    .collider()
-                    .density(BLOCK_DENSITY)
-                    .friction(0.7)
-                    .collision_groups(object_groups),
-                Some(body),
-            );
-            parts.push(Part {
-                body: Some(body),
-                local: Pose::IDENTITY,
-                solid,
-                paint: Paint::Flat(distractor_colors[i % distractor_colors.len()]),
-            });
-            distractors.push((body, solid));
-        }
+            let at = Vec3::new(0.0, -0.3 + 0.05 * i as f32, solid.half_height());
+            let paint = Paint::Flat(colors[i % colors.len()]);
+            (add_object(world, parts, solid, at, paint, false), solid)
+        })
+        .collect()
+}
 
-        // The gripper: a kinematic palm and two kinematic fingers.
-        let hand_groups = InteractionGroups::new(GROUP_HAND, Group::ALL, InteractionTestMode::And);
-        let hand = world
+/// The gripper: a kinematic palm (with a drawn forearm) and two kinematic fingers.
+fn build_gripper(
+    world: &mut PhysicsWorld,
+    parts: &mut Vec<Part>,
+) -> (RigidBodyHandle, [RigidBodyHandle; 2]) {
+    let hand_groups = InteractionGroups::new(GROUP_HAND, Group::ALL, InteractionTestMode::And);
+    let hand =
+        world.insert_body(RigidBodyBuilder::kinematic_position_based().translation(v3(HOME_TCP)));
+    world.insert_collider(
+        ColliderBuilder::cuboid(PALM_HALF[0], PALM_HALF[1], PALM_HALF[2])
+            .translation(Vec3::new(0.0, 0.0, FINGER_LEN + PALM_HALF[2]))
+            .friction(1.0)
+            .collision_groups(hand_groups),
+        Some(hand),
+    );
+    let metal = Paint::Flat([0.25, 0.25, 0.28]);
+    parts.push(Part {
+        body: Some(hand),
+        local: Pose::from_translation(Vec3::new(0.0, 0.0, FINGER_LEN + PALM_HALF[2])),
+        solid: cuboid(PALM_HALF),
+        paint: metal,
+    });
+    // The arm's forearm, drawn only: a column above the palm.
+    parts.push(Part {
+        body: Some(hand),
+        local: Pose::from_translation(Vec3::new(0.0, 0.0, FINGER_LEN + 2.0 * PALM_HALF[2] + 0.12)),
+        solid: cuboid([0.018, 0.018, 0.12]),
+        paint: Paint::Flat([0.85, 0.85, 0.88]),
+    });
+    let mut fingers = Vec::new();
+    for _ in 0..2 {
+        let finger = world
             .insert_body(RigidBodyBuilder::kinematic_position_based().translation(v3(HOME_TCP)));
         world.insert_collider(
-            ColliderBuilder::cuboid(PALM_HALF[0], PALM_HALF[1], PALM_HALF[2])
-                .translation(Vec3::new(0.0, 0.0, FINGER_LEN + PALM_HALF[2]))
+            ColliderBuilder::cuboid(FINGER_HALF[0], FINGER_HALF[1], FINGER_HALF[2])
                 .friction(1.0)
                 .collision_groups(hand_groups),
-            Some(hand),
+            Some(finger),
         );
-        let metal = Paint::Flat([0.25, 0.25, 0.28]);
         parts.push(Part {
-            body: Some(hand),
-            local: Pose::from_translation(Vec3::new(0.0, 0.0, FINGER_LEN + PALM_HALF[2])),
-            solid: cuboid(PALM_HALF),
+            body: Some(finger),
+            local: Pose::IDENTITY,
+            solid: cuboid(FINGER_HALF),
             paint: metal,
         });
-        // The arm's forearm, drawn only: a column above the palm.
-        parts.push(Part {
-            body: Some(hand),
-            local: Pose::from_translation(Vec3::new(
-                0.0,
-                0.0,
-                FINGER_LEN + 2.0 * PALM_HALF[2] + 0.12,
-            )),
-            solid: cuboid([0.018, 0.018, 0.12]),
-            paint: Paint::Flat([0.85, 0.85, 0.88]),
-        });
-        let mut fingers = Vec::new();
-        for _ in 0..2 {
-            let finger = world.insert_body(
-                RigidBodyBuilder::kinematic_position_based().translation(v3(HOME_TCP)),
-            );
-            world.insert_collider(
-                ColliderBuilder::cuboid(FINGER_HALF[0], FINGER_HALF[1], FINGER_HALF[2])
-                    .friction(1.0)
-                    .collision_groups(hand_groups),
-                Some(finger),
-            );
-            parts.push(Part {
-                body: Some(finger),
-                local: Pose::IDENTITY,
-                solid: cuboid(FINGER_HALF),
-                paint: metal,
-            });
-            fingers.push(finger);
-        }
+        fingers.push(finger);
+    }
 
+    (hand, [fingers[0], fingers[1]])
+}
+
+impl Scene {
+    /// Builds the scene with everything at a neutral place; `Env::reset` positions it.
+    pub fn build(variation: &Variation, physics_dt: f32) -> Scene {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vec3::new(0.0, 0.0, -9.81);
+        world.integration_parameters.dt = physics_dt;
+        let mut parts = Vec::new();
+        let fixed = build_fixed(&mut world, &mut parts, variation);
+        let furniture = build_furniture(&mut world, &mut parts, fixed);
+        let (blocks, block_solids) = build_blocks(&mut world, &mut parts, variation.unseen_objects);
+        let distractors = build_distractors(&mut world, &mut parts, variation.distractors as usize);
+        let (hand, fingers) = build_gripper(&mut world, &mut parts);
         Scene {
             world,
             fixed,
             hand,
-            fingers: [fingers[0], fingers[1]],
+            fingers,
             furniture,
-            blocks: [blocks[0], blocks[1], blocks[2]],
-            block_solids: [block_solids[0], block_solids[1], block_solids[2]],
+            blocks,
+            block_solids,
             distractors,
             parts,
         }

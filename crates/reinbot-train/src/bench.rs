@@ -26,7 +26,7 @@ pub struct TrainBench {
 /// Runs `steps` steps of each configuration on `dataset` (rewarded) and reports samples/s.
 pub fn bench_train(
     dataset: &Path,
-    preset: &str,
+    preset: reinbot_core::Preset,
     batch: usize,
     steps: usize,
     scratch: &Path,
@@ -34,9 +34,9 @@ pub fn bench_train(
     let ds = reinbot_data::lerobot::LeRobotDataset::open(dataset)?;
     let run = |frozen: bool, cache: bool, name: &str| -> Result<f64, TrainError> {
         let mut cfg =
-            TrainConfig::for_preset(preset, dataset, &scratch.join(format!("{preset}-{name}")))?;
+            TrainConfig::for_preset(preset, dataset, &scratch.join(format!("{preset}-{name}")));
         cfg.adapt_to_dataset(&ds);
-        if preset == "paper" {
+        if preset == reinbot_core::Preset::Paper {
             // The benchmark has no CLIP text tower; the learned encoder stands in.
             cfg.model.text.encoder = reinbot_model::config::TextEncoderKind::Learned;
         }
@@ -57,7 +57,7 @@ pub fn bench_train(
     let uncached = run(true, false, "uncached")?;
     let cached = run(true, true, "cached")?;
     Ok(TrainBench {
-        preset: preset.into(),
+        preset: preset.name().into(),
         batch,
         steps,
         samples_per_s_trainable_vit: trainable,

@@ -3,40 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
-use reinbot_model::ModelConfig;
+use reinbot_core::vocab::{CameraRole, PerComponent, Preset, RewardComponent, RewardMode};
+pub use reinbot_core::{Stage, Variant};
+use reinbot_model::{ModelConfig, PresetSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::TrainError;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Stage {
-    /// All data; instructions left empty where there are none.
-    Pretrain,
-    /// Language-annotated episodes only, starting from `init_from`.
-    Finetune,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Variant {
-    /// RTG branch, expectile regression, ĝ_hidden conditioning the actions.
-    Reinbot,
-    /// The same network without the RTG branch.
-    Gr1,
-    /// GR-1 with the action loss weighted by the discounted return (batch-normalised).
-    Rwr,
-}
-
-impl Variant {
-    pub fn name(self) -> &'static str {
-        match self {
-            Variant::Reinbot => "reinbot",
-            Variant::Gr1 => "gr1",
-            Variant::Rwr => "rwr",
-        }
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -88,10 +60,10 @@ pub struct TrainConfig {
     /// Checkpoint (a run directory or a model directory) to start from.
     pub init_from: Option<PathBuf>,
     pub variant: Variant,
-    /// `sparse`, `subgoal_sparse`, `dense_single` or `dense_full`.
-    pub reward_mode: String,
+    /// Which return the RTG head learns (and RWR weights by).
+    pub reward_mode: RewardMode,
     /// Reward components r1..r4 kept in the RTG (the "w/o r_i" ablations set one false).
-    pub components: [bool; 4],
+    pub components: PerComponent<bool>,
     /// RWR's discount γ.
     pub rwr_gamma: f64,
     pub model: ModelConfig,
@@ -107,27 +79,23 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    /// Defaults for a model preset: Table 4 for `paper`, shorter and smaller for the others.
-    pub fn for_preset(preset: &str, dataset: &Path, out: &Path) -> Result<Self, TrainError> {
-        let model = ModelConfig::named(preset)?;
-        let (batch, epochs, max_steps, lr) = match preset {
-            "tiny" => (8, 1.0, Some(40), 1e-3),
-            "small" => (16, 3.0, None, 5e-4),
-            _ => (32, 50.0, None, 1e-3),
-        };
+    /// Defaults for a model preset: Table 4 for `paper`, shorter and smaller for the others
+    /// (`reinbot_model::presets`).
+    pub fn for_preset(preset: Preset, dataset: &Path, out: &Path) -> Self {
+        let PresetSpec { model, training: t } = PresetSpec::of(preset);
         let pads = model
             .cameras
             .iter()
-            .map(|c| if c.key.contains("gripper") { 4 } else { 10 })
+            .map(|c| CameraRole::of_key(&c.key).shift_pad())
             .collect();
-        Ok(Self {
+        Self {
             out: out.to_path_buf(),
             seed: 0,
             stage: Stage::Pretrain,
             init_from: None,
             variant: Variant::Reinbot,
-            reward_mode: "dense_full".into(),
-            components: [true; 4],
+            reward_mode: RewardMode::DenseFull,
+            components: [true; RewardComponent::COUNT],
             rwr_gamma: 0.9,
             data: DataConfig {
                 dataset: dataset.to_path_buf(),
@@ -142,14 +110,14 @@ impl TrainConfig {
             },
             model,
             optim: OptimConfig {
-                lr,
+                lr: t.lr,
                 weight_decay: 0.01,
                 betas: [0.9, 0.999],
                 eps: 1e-8,
-                batch,
-                epochs,
-                max_steps,
-                warmup_epochs: if preset == "tiny" { 0.1 } else { 1.0 },
+                batch: t.batch,
+                epochs: t.epochs,
+                max_steps: t.max_steps,
+                warmup_epochs: t.warmup_epochs,
                 clip_norm: 1.0,
             },
             checkpoint_every: 500,
@@ -157,7 +125,7 @@ impl TrainConfig {
             log_every: 10,
             val_every: 200,
             val_windows: 256,
-        })
+        }
     }
 
     /// Keeps only the cameras named in `keys` (model camera keys, e.g.
@@ -266,9 +234,8 @@ impl TrainConfig {
         let mut m = self.model.clone();
         match self.variant {
             Variant::Reinbot => {
-                let dim = crate::targets::rtg_dim(&self.reward_mode)?;
                 if let Some(r) = m.rtg.as_mut() {
-                    r.dim = dim;
+                    r.dim = self.reward_mode.rtg_dim();
                 } else {
                     return Err(TrainError::Config {
                         path: "model.rtg".into(),

@@ -18,8 +18,9 @@ use reinbot_model::{FrameInput, ModelConfig, TrainBatch};
 
 use crate::TrainError;
 use crate::config::{Stage, TrainConfig, Variant};
-use crate::processor::{Processor, image_chw};
+use crate::processor::processor_from_dataset;
 use crate::targets::{discounted_returns, episode_rewards, episode_rtg, rwr_weights};
+use reinbot_core::processor::{Processor, image_chw};
 
 /// A seeded ChaCha stream for (seed, purpose, index): the same numbers on every run and
 /// platform, and independent of how many were drawn before (so resuming is exact).
@@ -75,7 +76,7 @@ pub struct TrainData {
 impl TrainData {
     pub fn open(cfg: &TrainConfig, model: &ModelConfig) -> Result<Self, TrainError> {
         let ds = LeRobotDataset::open(&cfg.data.dataset)?;
-        let processor = Processor::from_dataset(&ds, cfg, model)?;
+        let processor = processor_from_dataset(&ds, cfg, model)?;
         let n = ds.episodes().len();
         // Fine-tuning keeps the language-annotated episodes only.
         let keep: Vec<bool> = (0..n)
@@ -143,14 +144,12 @@ impl TrainData {
             }
         }
         let rtg = match self.cfg.variant {
-            Variant::Reinbot => {
-                episode_rtg(&w.episode, &self.cfg.reward_mode, self.cfg.components)?
-            }
+            Variant::Reinbot => episode_rtg(&w.episode, self.cfg.reward_mode, self.cfg.components)?,
             _ => Vec::new(),
         };
         let returns = match self.cfg.variant {
             Variant::Rwr => discounted_returns(
-                &episode_rewards(&w.episode, &self.cfg.reward_mode)?,
+                &episode_rewards(&w.episode, self.cfg.reward_mode)?,
                 self.cfg.rwr_gamma,
             ),
             _ => Vec::new(),
@@ -225,7 +224,7 @@ impl TrainData {
             let blank = vec![0.0f32; 3 * cam.size[0] * cam.size[1]];
             let put = |slot: Option<usize>, out: &mut Vec<f32>, shift| -> Result<(), TrainError> {
                 match slot {
-                    Some(i) => image_chw(&frames[i], cam.size, shift, out),
+                    Some(i) => Ok(image_chw(&frames[i], cam.size, shift, out)?),
                     None => {
                         out.extend_from_slice(&blank);
                         Ok(())

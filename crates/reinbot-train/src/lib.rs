@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod config;
 pub mod data;
+mod features;
 pub mod optim;
 pub mod plot;
 pub mod processor;
@@ -35,6 +36,8 @@ pub enum TrainError {
     Dataset(#[from] reinbot_data::DataError),
     #[error(transparent)]
     Model(#[from] reinbot_model::ModelError),
+    #[error("data: {0}")]
+    Image(#[from] reinbot_core::processor::ImageSizeError),
     #[error("{0}")]
     Diverged(String),
 }

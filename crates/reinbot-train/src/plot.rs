@@ -3,8 +3,8 @@
 
 use std::path::Path;
 
-use reinbot_reward::plot::{Canvas, Panel, limits};
-use reinbot_sim::render::Image;
+use reinbot_core::Image;
+use reinbot_core::plot::{Canvas, Panel, limits};
 
 use crate::TrainError;
 

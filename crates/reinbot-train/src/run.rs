@@ -9,7 +9,6 @@
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::time::Instant;
 
 use burn::module::Module;
@@ -23,13 +22,14 @@ use serde::{Deserialize, Serialize};
 use crate::TrainError;
 use crate::config::TrainConfig;
 use crate::data::{DROPOUT, TrainData, stream};
+use crate::features::FeatureSource;
 use crate::optim::{AdamW, learning_rate};
 
-pub const CHECKPOINTS: &str = "checkpoints";
-pub const FINAL: &str = "model";
+pub use reinbot_model::checkpoint::{
+    RUN_CHECKPOINTS as CHECKPOINTS, RUN_FINAL as FINAL, RUN_STATE as STATE,
+};
 pub const METRICS: &str = "metrics.jsonl";
 pub const OPTIMIZER: &str = "optimizer.safetensors";
-pub const STATE: &str = "state.json";
 
 #[derive(Debug, Clone, Default)]
 pub struct TrainOptions {
@@ -66,39 +66,7 @@ fn step_dir(run: &Path, step: usize) -> PathBuf {
     run.join(CHECKPOINTS).join(format!("step-{step:08}"))
 }
 
-/// Checkpoints of a run, newest first.
-pub fn checkpoints(run: &Path) -> Vec<(usize, PathBuf)> {
-    let mut out: Vec<(usize, PathBuf)> = std::fs::read_dir(run.join(CHECKPOINTS))
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| {
-            let name = e.file_name().to_string_lossy().into_owned();
-            let step = name.strip_prefix("step-")?.parse().ok()?;
-            e.path().join(STATE).exists().then(|| (step, e.path()))
-        })
-        .collect();
-    out.sort_by(|a, b| b.0.cmp(&a.0));
-    out
-}
-
-/// A model directory from a run directory (its final model, else its newest checkpoint) or a
-/// model directory itself.
-pub fn model_dir(path: &Path) -> Result<PathBuf, TrainError> {
-    if path.join(checkpoint::WEIGHTS).exists() {
-        return Ok(path.to_path_buf());
-    }
-    if path.join(FINAL).join(checkpoint::WEIGHTS).exists() {
-        return Ok(path.join(FINAL));
-    }
-    checkpoints(path)
-        .into_iter()
-        .next()
-        .map(|(_, p)| p)
-        .ok_or_else(|| {
-            TrainError::Data(format!("{}: no model or checkpoint found", path.display()))
-        })
-}
+pub use reinbot_model::checkpoint::{model_dir, run_checkpoints as checkpoints};
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     let tmp = path.with_extension("tmp");
@@ -163,67 +131,14 @@ pub fn initial_network(cfg: &TrainConfig, device: &Device) -> Result<ReinboT, Tr
 
 /// Runs (or resumes) training as `cfg` says.
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary, TrainError> {
-    let model_cfg = cfg.resolved_model()?;
-    let run = cfg.out.clone();
-    std::fs::create_dir_all(run.join(CHECKPOINTS)).map_err(|e| TrainError::io(&run, e))?;
-    write_atomic(&run.join("config.toml"), cfg.to_toml().as_bytes())?;
-    let data = TrainData::open(cfg, &model_cfg)?;
-    let b = cfg.optim.batch.max(1);
-    if data.train.len() < b {
-        return Err(TrainError::Data(format!(
-            "{} training windows, fewer than one batch of {b}",
-            data.train.len()
-        )));
-    }
-    let per_epoch = data.train.len() / b;
-    let total = cfg
-        .optim
-        .max_steps
-        .unwrap_or(((cfg.optim.epochs * per_epoch as f64).ceil() as usize).max(1));
-    let warmup = (cfg.optim.warmup_epochs * per_epoch as f64).round() as usize;
-    let device = Device::flex().autodiff();
-    let processor_json =
-        serde_json::to_value(&data.processor).map_err(|e| TrainError::Data(e.to_string()))?;
-
-    // Start: resume, fine-tune from a checkpoint, or fresh weights.
-    let mut net: ReinboT;
-    let mut opt;
-    let mut step = 0;
-    let resumed = if opts.resume {
-        checkpoints(&run).into_iter().next()
-    } else {
-        None
-    };
-    if let Some((s, dir)) = &resumed {
-        net = model_cfg.init(&device)?;
-        checkpoint::load_weights(&mut net, &dir.join(checkpoint::WEIGHTS))?;
-        opt = AdamW::load(&cfg.optim, &dir.join(OPTIMIZER), &device.clone().inner())?;
-        step = *s;
-        tracing::info!("resuming {} at step {s}", run.display());
-    } else {
-        net = initial_network(cfg, &device)?;
-        opt = AdamW::new(&cfg.optim);
-    }
-    let mut metrics = Metrics::open(&run.join(METRICS), Some(step).filter(|_| resumed.is_some()))?;
-
-    // Frozen ViT: features per (camera, episode, frame), computed once.
-    let cache_features = model_cfg.vision.frozen && cfg.data.feature_cache;
-    let feature_cache: Mutex<HashMap<(usize, usize, usize), Vec<f32>>> = Mutex::new(HashMap::new());
-    // A pretrained text encoder: its features for every distinct instruction, once.
-    let text_features: Option<HashMap<String, Vec<f32>>> =
-        if model_cfg.text.encoder == reinbot_model::config::TextEncoderKind::Pretrained {
-            let mut instructions: Vec<String> = data.loader.dataset().tasks().to_vec();
-            instructions.push(String::new());
-            Some(pretrained_text_features(
-                &instructions,
-                model_cfg.text.feature_dim,
-            )?)
-        } else {
-            None
-        };
-
+    let mut t = Trainer::open(cfg)?;
+    let (mut net, mut opt, mut step, resumed) = t.starting_point(opts.resume)?;
+    let mut metrics = Metrics::open(
+        &t.run.join(METRICS),
+        Some(step).filter(|_| resumed.is_some()),
+    )?;
     let bar = if opts.progress {
-        ProgressBar::new(total as u64)
+        ProgressBar::new(t.total as u64)
     } else {
         ProgressBar::hidden()
     };
@@ -233,28 +148,244 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary, Train
     );
     bar.set_position(step as u64);
 
-    let val_windows: Vec<usize> = data.val.iter().copied().take(cfg.val_windows).collect();
-    let validate = |net: &ReinboT| -> Result<Option<(f32, serde_json::Value)>, TrainError> {
-        if val_windows.is_empty() {
+    let start = Instant::now();
+    let mut losses = Vec::new();
+    let mut first_val = None;
+    let mut last_val = None;
+    let mut done_here = 0usize;
+    t.last_good = resumed;
+    while step < t.total {
+        if opts.stop_after.is_some_and(|n| done_here >= n) {
+            break;
+        }
+        let s = match t.step(net, &mut opt, step) {
+            Ok(s) => s,
+            Err(e) => {
+                bar.abandon();
+                return Err(e);
+            }
+        };
+        net = s.net;
+        step += 1;
+        done_here += 1;
+        losses.push(s.loss);
+        let sps = (done_here * t.batch) as f64 / start.elapsed().as_secs_f64().max(1e-9);
+        if step % cfg.log_every.max(1) == 0 || step == t.total || step == 1 {
+            metrics.log(serde_json::json!({"kind": "train", "step": step, "epoch": s.epoch, "lr": s.lr, "grad_norm": s.grad_norm, "samples_per_s": sps, "loss": loss_map(&s.values)}));
+        }
+        bar.set_position(step as u64);
+        bar.set_message(format!(
+            "loss {:.4} lr {:.2e} {sps:.1} samples/s",
+            s.loss, s.lr
+        ));
+        if step % cfg.val_every.max(1) == 0 || step == t.total {
+            if let Some((v, terms)) = t.validate(&net.valid())? {
+                first_val.get_or_insert(v);
+                last_val = Some(v);
+                metrics.log(serde_json::json!({"kind": "val", "step": step, "loss": terms}));
+            }
+        }
+        if step % cfg.checkpoint_every.max(1) == 0 || step == t.total {
+            t.checkpoint(&net, &opt, step)?;
+        }
+    }
+    bar.finish_and_clear();
+    if step == t.total {
+        t.finish(&net)?;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(RunSummary {
+        run_dir: t.run.clone(),
+        steps: step,
+        total_steps: t.total,
+        train_windows: t.data.train.len(),
+        val_windows: t.val_windows.len(),
+        samples_per_s: (done_here * t.batch) as f64 / seconds.max(1e-9),
+        losses,
+        first_val_loss: first_val,
+        last_val_loss: last_val,
+        seconds,
+    })
+}
+
+/// What one optimiser step did.
+struct StepOutcome {
+    net: ReinboT,
+    loss: f32,
+    values: Vec<(&'static str, f32)>,
+    lr: f64,
+    grad_norm: f64,
+    epoch: usize,
+}
+
+/// A run's fixed parts: the data, the schedule, the device, where batch features come from
+/// and where checkpoints go.
+struct Trainer<'a> {
+    cfg: &'a TrainConfig,
+    model_cfg: reinbot_model::ModelConfig,
+    run: PathBuf,
+    data: TrainData,
+    features: FeatureSource,
+    batch: usize,
+    per_epoch: usize,
+    total: usize,
+    warmup: usize,
+    device: Device,
+    processor_json: serde_json::Value,
+    val_windows: Vec<usize>,
+    /// The newest complete checkpoint (named when the loss diverges).
+    last_good: Option<PathBuf>,
+}
+
+impl<'a> Trainer<'a> {
+    fn open(cfg: &'a TrainConfig) -> Result<Self, TrainError> {
+        let model_cfg = cfg.resolved_model()?;
+        let run = cfg.out.clone();
+        std::fs::create_dir_all(run.join(CHECKPOINTS)).map_err(|e| TrainError::io(&run, e))?;
+        write_atomic(&run.join("config.toml"), cfg.to_toml().as_bytes())?;
+        let data = TrainData::open(cfg, &model_cfg)?;
+        let batch = cfg.optim.batch.max(1);
+        if data.train.len() < batch {
+            return Err(TrainError::Data(format!(
+                "{} training windows, fewer than one batch of {batch}",
+                data.train.len()
+            )));
+        }
+        let per_epoch = data.train.len() / batch;
+        let total = cfg
+            .optim
+            .max_steps
+            .unwrap_or(((cfg.optim.epochs * per_epoch as f64).ceil() as usize).max(1));
+        let warmup = (cfg.optim.warmup_epochs * per_epoch as f64).round() as usize;
+        let processor_json =
+            serde_json::to_value(&data.processor).map_err(|e| TrainError::Data(e.to_string()))?;
+        let features = FeatureSource::new(cfg, &model_cfg, &data)?;
+        let val_windows = data.val.iter().copied().take(cfg.val_windows).collect();
+        Ok(Self {
+            cfg,
+            model_cfg,
+            run,
+            data,
+            features,
+            batch,
+            per_epoch,
+            total,
+            warmup,
+            device: Device::flex().autodiff(),
+            processor_json,
+            val_windows,
+            last_good: None,
+        })
+    }
+
+    /// The network, optimiser and step to start from: the newest checkpoint when resuming,
+    /// else [`initial_network`] and a fresh optimiser. Also the checkpoint resumed from.
+    fn starting_point(
+        &self,
+        resume: bool,
+    ) -> Result<(ReinboT, AdamW, usize, Option<PathBuf>), TrainError> {
+        let resumed = if resume {
+            checkpoints(&self.run).into_iter().next()
+        } else {
+            None
+        };
+        Ok(match resumed {
+            Some((step, dir)) => {
+                let mut net = self.model_cfg.init(&self.device)?;
+                checkpoint::load_weights(&mut net, &dir.join(checkpoint::WEIGHTS))?;
+                let opt = AdamW::load(
+                    &self.cfg.optim,
+                    &dir.join(OPTIMIZER),
+                    &self.device.clone().inner(),
+                )?;
+                tracing::info!("resuming {} at step {step}", self.run.display());
+                (net, opt, step, Some(dir))
+            }
+            None => (
+                initial_network(self.cfg, &self.device)?,
+                AdamW::new(&self.cfg.optim),
+                0,
+                None,
+            ),
+        })
+    }
+
+    /// One optimiser step on the batch of step `step`.
+    fn step(&self, net: ReinboT, opt: &mut AdamW, step: usize) -> Result<StepOutcome, TrainError> {
+        let epoch = step / self.per_epoch;
+        let pos = step % self.per_epoch;
+        let order = self.data.epoch_order(epoch);
+        let windows = &order[pos * self.batch..(pos + 1) * self.batch];
+        // Dropout draws from Burn's global RNG: re-seed it from (seed, step).
+        self.device.seed(rand::Rng::random(&mut stream(
+            self.cfg.seed,
+            DROPOUT,
+            step as u64,
+        )));
+        let inner = self.device.clone().inner();
+        let frozen_view = self.features.caches_frames().then(|| net.valid());
+        let batch: TrainBatch = self.features.batch(
+            &self.data,
+            frozen_view.as_ref(),
+            windows,
+            step as u64,
+            self.cfg.data.augment,
+            &self.device,
+            &inner,
+            Tensor::from_inner,
+        )?;
+        let (l, _) = net.loss(&batch)?;
+        let values = l.values();
+        let loss = values[0].1;
+        if !loss.is_finite() {
+            return Err(TrainError::Diverged(format!(
+                "the loss became {loss} at step {step} ({}); stopped. The last good checkpoint is {}",
+                values
+                    .iter()
+                    .map(|(k, v)| format!("{k} {v}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                self.last_good
+                    .as_ref()
+                    .map_or("none (no checkpoint written yet)".into(), |p| p
+                        .display()
+                        .to_string())
+            )));
+        }
+        let lr = learning_rate(step, self.cfg.optim.lr, self.warmup, self.total);
+        let grads = GradientsParams::from_grads(l.total.backward(), &net);
+        let (net, grad_norm) = opt.step(net, grads, lr, self.cfg.optim.clip_norm);
+        Ok(StepOutcome {
+            net,
+            loss,
+            values,
+            lr,
+            grad_norm,
+            epoch,
+        })
+    }
+
+    /// The mean loss terms over the held-out windows (`None` without any).
+    fn validate(
+        &self,
+        net: &reinbot_model::ReinboT,
+    ) -> Result<Option<(f32, serde_json::Value)>, TrainError> {
+        if self.val_windows.is_empty() {
             return Ok(None);
         }
         let plain = Device::flex();
         let mut sums: HashMap<&'static str, f64> = HashMap::new();
         let mut batches = 0usize;
-        for (i, chunk) in val_windows.chunks(b).enumerate() {
-            let feats = |c: usize, ids: &[Option<(usize, usize)>]| {
-                features_for(net, &data, &feature_cache, c, ids, &plain)
-            };
-            let feats_ref: Option<
-                &dyn Fn(usize, &[Option<(usize, usize)>]) -> Result<Tensor<3>, TrainError>,
-            > = if cache_features { Some(&feats) } else { None };
-            let (batch, _) = data.batch(
+        for (i, chunk) in self.val_windows.chunks(self.batch).enumerate() {
+            let batch = self.features.batch(
+                &self.data,
+                Some(net),
                 chunk,
                 u64::MAX - i as u64,
                 false,
-                feats_ref,
-                text_features.as_ref(),
                 &plain,
+                &plain,
+                |t| t,
             )?;
             let (losses, _) = net.loss(&batch)?;
             for (k, v) in losses.values() {
@@ -271,235 +402,50 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary, Train
             .find(|(k, _)| *k == "total")
             .map_or(f32::NAN, |x| x.1);
         Ok(Some((total, loss_map(&mean))))
-    };
-
-    let start = Instant::now();
-    let mut losses = Vec::new();
-    let mut first_val = None;
-    let mut last_val = None;
-    let mut done_here = 0usize;
-    let mut last_good: Option<PathBuf> = resumed.map(|r| r.1);
-    while step < total {
-        if opts.stop_after.is_some_and(|n| done_here >= n) {
-            break;
-        }
-        let epoch = step / per_epoch;
-        let pos = step % per_epoch;
-        let order = data.epoch_order(epoch);
-        let windows = &order[pos * b..(pos + 1) * b];
-        // Dropout draws from Burn's global RNG: re-seed it from (seed, step).
-        device.seed(rand::Rng::random(&mut stream(
-            cfg.seed,
-            DROPOUT,
-            step as u64,
-        )));
-        let inner = device.clone().inner();
-        let frozen_view = cache_features.then(|| net.valid());
-        let feats = |c: usize, ids: &[Option<(usize, usize)>]| {
-            let view = frozen_view.as_ref().expect("a frozen view when caching");
-            features_for(view, &data, &feature_cache, c, ids, &inner).map(Tensor::from_inner)
-        };
-        let feats_ref: Option<
-            &dyn Fn(usize, &[Option<(usize, usize)>]) -> Result<Tensor<3>, TrainError>,
-        > = if cache_features { Some(&feats) } else { None };
-        let (batch, _): (TrainBatch, _) = data.batch(
-            windows,
-            step as u64,
-            cfg.data.augment,
-            feats_ref,
-            text_features.as_ref(),
-            &device,
-        )?;
-        let (l, _) = net.loss(&batch)?;
-        let values = l.values();
-        let total_loss = values[0].1;
-        if !total_loss.is_finite() {
-            bar.abandon();
-            return Err(TrainError::Diverged(format!(
-                "the loss became {total_loss} at step {step} ({}); stopped. The last good checkpoint is {}",
-                values
-                    .iter()
-                    .map(|(k, v)| format!("{k} {v}"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                last_good
-                    .as_ref()
-                    .map_or("none (no checkpoint written yet)".into(), |p| p
-                        .display()
-                        .to_string())
-            )));
-        }
-        let lr = learning_rate(step, cfg.optim.lr, warmup, total);
-        let grads = GradientsParams::from_grads(l.total.backward(), &net);
-        let (next, norm) = opt.step(net, grads, lr, cfg.optim.clip_norm);
-        net = next;
-        step += 1;
-        done_here += 1;
-        losses.push(total_loss);
-        let sps = (done_here * b) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-        if step % cfg.log_every.max(1) == 0 || step == total || step == 1 {
-            metrics.log(serde_json::json!({"kind": "train", "step": step, "epoch": epoch, "lr": lr, "grad_norm": norm, "samples_per_s": sps, "loss": loss_map(&values)}));
-        }
-        bar.set_position(step as u64);
-        bar.set_message(format!(
-            "loss {total_loss:.4} lr {lr:.2e} {sps:.1} samples/s"
-        ));
-        if step % cfg.val_every.max(1) == 0 || step == total {
-            if let Some((v, terms)) = validate(&net.valid())? {
-                first_val.get_or_insert(v);
-                last_val = Some(v);
-                metrics.log(serde_json::json!({"kind": "val", "step": step, "loss": terms}));
-            }
-        }
-        if step % cfg.checkpoint_every.max(1) == 0 || step == total {
-            let dir = step_dir(&run, step);
-            save_checkpoint(
-                &net,
-                &opt,
-                &processor_json,
-                &RunState {
-                    step,
-                    total_steps: total,
-                    seed: cfg.seed,
-                },
-                &dir,
-            )?;
-            last_good = Some(dir);
-            prune(&run, cfg.keep_last.max(1))?;
-        }
     }
-    bar.finish_and_clear();
-    if step == total {
-        checkpoint::save(&net.valid(), &processor_json, &[], &run.join(FINAL))?;
+
+    /// Writes the checkpoint of `step` and prunes the old ones.
+    fn checkpoint(&mut self, net: &ReinboT, opt: &AdamW, step: usize) -> Result<(), TrainError> {
+        let dir = step_dir(&self.run, step);
+        save_checkpoint(
+            net,
+            opt,
+            &self.processor_json,
+            &RunState {
+                step,
+                total_steps: self.total,
+                seed: self.cfg.seed,
+            },
+            &dir,
+        )?;
+        self.last_good = Some(dir);
+        prune(&self.run, self.cfg.keep_last.max(1))
+    }
+
+    /// The final model (`RUN/model`) and the loss curves (`RUN/loss.png`).
+    fn finish(&self, net: &ReinboT) -> Result<(), TrainError> {
+        checkpoint::save(
+            &net.valid(),
+            &self.processor_json,
+            &[],
+            &self.run.join(FINAL),
+        )?;
         if let Ok(img) = crate::plot::loss_figure(
-            &run.join(METRICS),
+            &self.run.join(METRICS),
             &format!(
                 "{} · {} · {}",
-                run.display(),
-                cfg.variant.name(),
-                cfg.reward_mode
+                self.run.display(),
+                self.cfg.variant,
+                self.cfg.reward_mode
             ),
         ) {
-            let _ = reinbot_sim::image_io::write_png(&run.join("loss.png"), &img);
+            let _ = reinbot_core::image::write_png(&self.run.join("loss.png"), &img);
         }
+        Ok(())
     }
-    let seconds = start.elapsed().as_secs_f64();
-    Ok(RunSummary {
-        run_dir: run,
-        steps: step,
-        total_steps: total,
-        train_windows: data.train.len(),
-        val_windows: val_windows.len(),
-        samples_per_s: (done_here * b) as f64 / seconds.max(1e-9),
-        losses,
-        first_val_loss: first_val,
-        last_val_loss: last_val,
-        seconds,
-    })
 }
 
-/// MiniLM sentence features (from `target/pretrained/all-MiniLM-L6-v2` or
-/// `$REINBOT_MINILM_DIR`; `reinbot model fetch-minilm` puts them there) for `instructions`.
-pub fn pretrained_text_features(
-    instructions: &[String],
-    dim: usize,
-) -> Result<HashMap<String, Vec<f32>>, TrainError> {
-    let dir = reinbot_model::minilm::default_dir(Path::new("."));
-    if dim != 384 {
-        return Err(TrainError::Config {
-            path: "model.text.feature_dim".into(),
-            message: format!(
-                "{dim}, but the built-in pretrained text encoder (all-MiniLM-L6-v2) gives 384"
-            ),
-        });
-    }
-    if !dir.join("model.safetensors").exists() {
-        return Err(TrainError::Data(format!(
-            "model.text.encoder = \"pretrained\" needs MiniLM in {}; run `reinbot model fetch-minilm`",
-            dir.display()
-        )));
-    }
-    let m = reinbot_model::minilm::MiniLm::load(&dir, &Device::flex())?;
-    let mut out = HashMap::new();
-    for chunk in instructions.chunks(32) {
-        let refs: Vec<&str> = chunk.iter().map(String::as_str).collect();
-        let e: Vec<f32> = m
-            .embed(&refs)
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| TrainError::Data(format!("{e:?}")))?;
-        for (i, s) in chunk.iter().enumerate() {
-            out.insert(s.clone(), e[i * 384..(i + 1) * 384].to_vec());
-        }
-    }
-    Ok(out)
-}
-
-/// Cached ViT features for the frames `ids` of camera `c` ([n, 1 + patches, width]; zeros
-/// for padded slots), computing the missing ones in one batch.
-fn features_for(
-    net: &ReinboT,
-    data: &TrainData,
-    cache: &Mutex<HashMap<(usize, usize, usize), Vec<f32>>>,
-    c: usize,
-    ids: &[Option<(usize, usize)>],
-    device: &Device,
-) -> Result<Tensor<3>, TrainError> {
-    let cam = &net.config().cameras[c];
-    let [h, w] = cam.size;
-    let missing: Vec<(usize, usize)> = {
-        let have = cache.lock().expect("cache lock");
-        let mut m: Vec<(usize, usize)> = ids
-            .iter()
-            .flatten()
-            .copied()
-            .filter(|(e, f)| !have.contains_key(&(c, *e, *f)))
-            .collect();
-        m.sort();
-        m.dedup();
-        m
-    };
-    for chunk in missing.chunks(64) {
-        let mut pixels = Vec::with_capacity(chunk.len() * 3 * h * w);
-        for &(e, f) in chunk {
-            let ep = data.loader.episode(e)?;
-            let img = ep
-                .images
-                .get(&cam.key)
-                .and_then(|v| v.get(f))
-                .ok_or_else(|| {
-                    TrainError::Data(format!("episode {e} frame {f} has no `{}`", cam.key))
-                })?;
-            crate::processor::image_chw(img, cam.size, (0, 0), &mut pixels)?;
-        }
-        let images =
-            Tensor::<4>::from_data(TensorData::new(pixels, [chunk.len(), 3, h, w]), device);
-        let feats = net.vision.features(images, c);
-        let [n, p, width] = feats.dims();
-        let v: Vec<f32> = feats
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| TrainError::Data(format!("{e:?}")))?;
-        let mut have = cache.lock().expect("cache lock");
-        for (i, &(e, f)) in chunk.iter().enumerate().take(n) {
-            have.insert((c, e, f), v[i * p * width..(i + 1) * p * width].to_vec());
-        }
-    }
-    let patches = (h / net.config().vision.patch) * (w / net.config().vision.patch) + 1;
-    let width = net.config().vision.width;
-    let have = cache.lock().expect("cache lock");
-    let mut out = Vec::with_capacity(ids.len() * patches * width);
-    for id in ids {
-        match id {
-            Some((e, f)) => out.extend_from_slice(&have[&(c, *e, *f)]),
-            None => out.extend(std::iter::repeat_n(0.0, patches * width)),
-        }
-    }
-    Ok(Tensor::from_data(
-        TensorData::new(out, [ids.len(), patches, width]),
-        device,
-    ))
-}
+pub use reinbot_model::minilm::sentence_features as pretrained_text_features;
 
 /// Writes a training checkpoint: the model directory plus optimiser and run state, all
 /// staged and renamed into place by [`checkpoint::save`].

@@ -1,23 +1,10 @@
 //! What the RTG head and RWR learn from: the return-to-go of the chosen reward mode (with the
 //! ablated components removed), and RWR's discounted returns and batch-normalised weights.
 
-use reinbot_data::episode::{Episode, REWARD};
-use reinbot_reward::dataset::{RTG, RTG_SPARSE, RTG_SUBGOAL_SPARSE, SPARSE, SUBGOAL_SPARSE};
+use reinbot_core::vocab::{PerComponent, RewardComponent, RewardMode};
+use reinbot_data::episode::Episode;
 
 use crate::TrainError;
-
-pub const MODES: [&str; 4] = ["sparse", "subgoal_sparse", "dense_single", "dense_full"];
-
-pub fn rtg_dim(mode: &str) -> Result<usize, TrainError> {
-    match mode {
-        "dense_full" => Ok(5),
-        "sparse" | "subgoal_sparse" | "dense_single" => Ok(1),
-        other => Err(TrainError::Config {
-            path: "reward_mode".into(),
-            message: format!("`{other}` is not one of {}", MODES.join(", ")),
-        }),
-    }
-}
 
 fn column<'a>(ep: &'a Episode, key: &str) -> Result<(usize, &'a [f32]), TrainError> {
     ep.f32(key).ok_or_else(|| {
@@ -27,51 +14,45 @@ fn column<'a>(ep: &'a Episode, key: &str) -> Result<(usize, &'a [f32]), TrainErr
     })
 }
 
-/// RTG per step for `mode`, `[len × rtg_dim]`, with dropped components taken out of the total
-/// (dense modes only; sparse modes have no components).
-pub fn episode_rtg(ep: &Episode, mode: &str, keep: [bool; 4]) -> Result<Vec<f32>, TrainError> {
-    match mode {
-        "sparse" => Ok(column(ep, RTG_SPARSE)?.1.to_vec()),
-        "subgoal_sparse" => Ok(column(ep, RTG_SUBGOAL_SPARSE)?.1.to_vec()),
-        "dense_single" | "dense_full" => {
-            let (dim, v) = column(ep, RTG)?;
-            if dim != 5 {
-                return Err(TrainError::Data(format!(
-                    "`{RTG}` has {dim} values per step, expected 5"
-                )));
-            }
-            let mut out = Vec::with_capacity(v.len());
-            for row in v.chunks_exact(5) {
-                let mut total = row[0];
-                let mut parts = [row[1], row[2], row[3], row[4]];
-                for i in 0..4 {
-                    if !keep[i] {
-                        total -= parts[i];
-                        parts[i] = 0.0;
-                    }
-                }
-                out.push(total);
-                if mode == "dense_full" {
-                    out.extend(parts);
-                }
-            }
-            Ok(out)
-        }
-        other => Err(TrainError::Config {
-            path: "reward_mode".into(),
-            message: format!("`{other}` is not one of {}", MODES.join(", ")),
-        }),
+/// RTG per step for `mode`, `[len × mode.rtg_dim()]`, with dropped components taken out of
+/// the total (dense modes only; sparse modes have no components).
+pub fn episode_rtg(
+    ep: &Episode,
+    mode: RewardMode,
+    keep: PerComponent<bool>,
+) -> Result<Vec<f32>, TrainError> {
+    let key = mode.rtg_column();
+    let (dim, v) = column(ep, key)?;
+    if !mode.is_dense() {
+        return Ok(v.to_vec());
     }
+    let full = RewardMode::DenseFull.rtg_dim();
+    if dim != full {
+        return Err(TrainError::Data(format!(
+            "`{key}` has {dim} values per step, expected {full}"
+        )));
+    }
+    let mut out = Vec::with_capacity(v.len() / full * mode.rtg_dim());
+    for row in v.chunks_exact(full) {
+        let mut total = row[0];
+        let mut parts: PerComponent<f32> = std::array::from_fn(|i| row[1 + i]);
+        for c in RewardComponent::ALL {
+            if !keep[c.index()] {
+                total -= parts[c.index()];
+                parts[c.index()] = 0.0;
+            }
+        }
+        out.push(total);
+        if mode == RewardMode::DenseFull {
+            out.extend(parts);
+        }
+    }
+    Ok(out)
 }
 
 /// Per-step reward of `mode` (RWR's r_i).
-pub fn episode_rewards(ep: &Episode, mode: &str) -> Result<Vec<f32>, TrainError> {
-    let key = match mode {
-        "sparse" => SPARSE,
-        "subgoal_sparse" => SUBGOAL_SPARSE,
-        _ => REWARD,
-    };
-    Ok(column(ep, key)?.1.to_vec())
+pub fn episode_rewards(ep: &Episode, mode: RewardMode) -> Result<Vec<f32>, TrainError> {
+    Ok(column(ep, mode.reward_column())?.1.to_vec())
 }
 
 /// G_t = Σ_{i ≥ t} γ^{i−t} r_i.

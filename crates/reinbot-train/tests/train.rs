@@ -37,7 +37,7 @@ fn dataset() -> &'static Path {
 
 fn config(out: &Path, steps: usize) -> TrainConfig {
     let data = dataset().join("data");
-    let mut cfg = TrainConfig::for_preset("tiny", &data, out).unwrap();
+    let mut cfg = TrainConfig::for_preset(reinbot_model::Preset::Tiny, &data, out);
     cfg.model.cameras[0].size = [48, 48];
     cfg.model.cameras[1].size = [32, 32];
     cfg.optim.max_steps = Some(steps);
@@ -164,13 +164,14 @@ fn a_bad_config_names_the_field() {
         err.contains("run.toml") && err.contains("reward_mode"),
         "{err}"
     );
-    let mut cfg = config(&tmp.path().join("y"), 5);
-    cfg.reward_mode = "dense".into();
-    let err = train(&cfg, &TrainOptions::default())
-        .unwrap_err()
-        .to_string();
+    // An unknown name is refused with the valid ones listed.
+    let text = config(&tmp.path().join("y"), 5)
+        .to_toml()
+        .replace("reward_mode = \"dense_full\"", "reward_mode = \"dense\"");
+    std::fs::write(&path, text).unwrap();
+    let err = TrainConfig::from_toml(&path).unwrap_err().to_string();
     assert!(
-        err.contains("reward_mode") && err.contains("dense_full"),
+        err.contains("reward_mode") && err.contains("`dense`") && err.contains("dense_full"),
         "{err}"
     );
 }

@@ -2,8 +2,11 @@
 
 use anyhow::Result;
 use clap::Subcommand;
+use reinbot_core::Preset;
 use reinbot_model::ModelConfig;
 use reinbot_model::bench::bench_model;
+
+use crate::study::study;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
@@ -21,8 +24,13 @@ pub enum BenchCommand {
         /// A rewarded dataset [default: collect the tiny recipe into --scratch].
         #[arg(long)]
         dataset: Option<std::path::PathBuf>,
-        #[arg(long, value_delimiter = ',', default_value = "tiny,small,paper")]
-        presets: Vec<String>,
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "tiny,small,paper"
+        )]
+        presets: Vec<Preset>,
         #[arg(long, default_value_t = 8)]
         batch: usize,
         #[arg(long, default_value_t = 6)]
@@ -35,8 +43,8 @@ pub enum BenchCommand {
     /// Round-trip latency of `reinbot serve` on loopback (p50 / p99) for 1 and N clients,
     /// against the same policy called in-process.
     Serve {
-        #[arg(long, value_delimiter = ',', default_value = "tiny,small")]
-        presets: Vec<String>,
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "tiny,small")]
+        presets: Vec<Preset>,
         #[arg(long, value_delimiter = ',', default_value = "1,8")]
         clients: Vec<usize>,
         #[arg(long, default_value_t = 30)]
@@ -47,8 +55,13 @@ pub enum BenchCommand {
     /// Train-step and batch-1 inference time of the network per preset (CPU).
     Model {
         /// Presets to time.
-        #[arg(long, value_delimiter = ',', default_value = "tiny,small,paper")]
-        presets: Vec<String>,
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "tiny,small,paper"
+        )]
+        presets: Vec<Preset>,
         /// Training batch size.
         #[arg(long, default_value_t = 8)]
         batch: usize,
@@ -61,35 +74,24 @@ pub enum BenchCommand {
     },
 }
 
-/// Trains and evaluates `rows`, writing the table under `--out` (default `default_out`).
-fn study(
-    title: &str,
-    rows: Vec<crate::study::Row>,
-    args: crate::study::StudyArgs,
-    default_out: &str,
-) -> Result<()> {
-    let out = args.out.clone().unwrap_or_else(|| default_out.into());
-    crate::study::run_study(title, &rows, &args, &out).map(|_| ())
-}
-
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Table1(args) => study(
             "Table 1: mixed-quality data, CALVIN-protocol chains",
-            crate::study::table1_rows(),
-            args,
+            reinbot_study::table1_rows(),
+            &args,
             "runs/table1",
         ),
         BenchCommand::Fig5(args) => study(
             "Fig. 5: ReinboT under several expectiles m",
-            crate::study::fig5_rows(),
-            args,
+            reinbot_study::fig5_rows(),
+            &args,
             "runs/fig5",
         ),
         BenchCommand::Table2(args) => study(
             "Table 2: reward ablations",
-            crate::study::table2_rows(),
-            args,
+            reinbot_study::table2_rows(),
+            &args,
             "runs/table2",
         ),
         BenchCommand::Train {
@@ -102,26 +104,12 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         } => {
             let dataset = match dataset {
                 Some(d) => d,
-                None => {
-                    let d = scratch.join("data");
-                    if !d
-                        .join("meta")
-                        .join(reinbot_reward::dataset::CONFIG_FILE)
-                        .exists()
-                    {
-                        let recipe =
-                            reinbot_data::collect::Recipe::builtin("tiny").expect("builtin");
-                        reinbot_data::collect::collect(&recipe, &d, 0, true, &|_, _| {})?;
-                        reinbot_reward::dataset::reward_dataset(
-                            &d,
-                            &reinbot_reward::reward::RewardConfig::default(),
-                            true,
-                            0,
-                            &|_, _| {},
-                        )?;
-                    }
-                    d
-                }
+                None => reinbot_study::prepare_dataset(
+                    &reinbot_data::collect::Recipe::load("tiny")?,
+                    &scratch.join("data"),
+                    false,
+                    false,
+                )?,
             };
             let mut rows = Vec::new();
             if !json {
@@ -136,7 +124,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 );
             }
             for p in &presets {
-                let r = reinbot_train::bench::bench_train(&dataset, p, batch, steps, &scratch)?;
+                let r = reinbot_train::bench::bench_train(&dataset, *p, batch, steps, &scratch)?;
                 if !json {
                     println!(
                         "{:<6} {:>6} {:>16.2} {:>18.2} {:>16.2} {:>7.2}x",
@@ -175,7 +163,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             }
             for p in &presets {
                 for &c in &clients {
-                    let r = reinbot_serve::bench::bench_latency(p, c.max(1), requests.max(1))?;
+                    let r = reinbot_serve::bench::bench_latency(*p, c.max(1), requests.max(1))?;
                     if !json {
                         println!(
                             "{:<6} {:>8} {:>9.2} {:>9.2} {:>16.2} {:>7.2}x",
@@ -222,7 +210,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 );
             }
             for p in &presets {
-                let cfg = ModelConfig::named(p)?;
+                let cfg = ModelConfig::for_preset(*p);
                 let r = bench_model(&cfg, batch, train_steps.max(1), infer_steps.max(1))?;
                 if !json {
                     println!(

@@ -107,22 +107,8 @@ pub fn run_import(cmd: ImportCommand) -> Result<()> {
     Ok(())
 }
 
-pub fn load_recipe(name: &str) -> Result<Recipe> {
-    if let Some(r) = Recipe::builtin(name) {
-        return Ok(r);
-    }
-    let path = PathBuf::from(name);
-    if !path.exists() {
-        anyhow::bail!(
-            "no built-in recipe `{name}` (have {:?}) and no such file",
-            Recipe::BUILTIN
-        );
-    }
-    Ok(Recipe::from_toml(&path)?)
-}
-
 pub fn run_collect(args: CollectArgs) -> Result<()> {
-    let mut recipe = load_recipe(&args.recipe)?;
+    let mut recipe = Recipe::load(&args.recipe)?;
     if let Some(s) = args.seed {
         recipe.seed = s;
     }

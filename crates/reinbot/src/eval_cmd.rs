@@ -4,9 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use reinbot_eval::{
-    ChunkExecution, EvalConfig, EvalResults, ExpertPolicy, NetworkPolicy, evaluate, table,
-};
+use reinbot_core::{ChunkExecution, Suite};
+use reinbot_eval::{EvalConfig, EvalResults, ExpertPolicy, NetworkPolicy, evaluate, table};
 use reinbot_sim::config::SimConfig;
 
 #[derive(Args)]
@@ -24,25 +23,24 @@ pub struct EvalArgs {
     /// Evaluate under several seeds (seed, seed+1, …) and report the spread.
     #[arg(long, default_value_t = 1)]
     pub seeds: u64,
-    /// standard, unseen_instructions, background, distractors, unseen_objects.
-    #[arg(long, default_value = "standard")]
-    pub suite: String,
+    /// Evaluation suite.
+    #[arg(long, value_enum, default_value_t = Suite::Standard)]
+    pub suite: Suite,
     /// Steps per subtask.
     #[arg(long, default_value_t = 240)]
     pub ep_len: u32,
     /// Environments stepped together (one batched forward pass for all).
     #[arg(long, default_value_t = 16)]
     pub envs: usize,
-    /// How predicted chunks become actions: first (re-plan every step, GR-1's loop), chunk
-    /// (open loop), ensemble (ACT's temporal ensembling; the default, as in the studies:
+    /// How predicted chunks become actions (ensemble is the default, as in the studies:
     /// re-planning every step stalls where the data pauses).
-    #[arg(long, value_parser = ["first", "chunk", "ensemble"], default_value = "ensemble")]
-    pub execution: String,
+    #[arg(long, value_enum, default_value_t = ChunkExecution::Ensemble)]
+    pub execution: ChunkExecution,
     /// Draw chains from these tasks only (comma-separated; default: all 27).
     #[arg(long, value_delimiter = ',')]
     pub tasks: Vec<String>,
     /// Tasks per chain (CALVIN: 5; 1 gives single-task success rates).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = reinbot_eval::CALVIN_CHAIN_LEN)]
     pub chain_len: usize,
     /// GIFs of the first N chains.
     #[arg(long, default_value_t = 3)]
@@ -53,14 +51,6 @@ pub struct EvalArgs {
     /// Print results.json to stdout.
     #[arg(long)]
     pub json: bool,
-}
-
-pub fn execution(name: &str) -> ChunkExecution {
-    match name {
-        "chunk" => ChunkExecution::Chunk,
-        "ensemble" => ChunkExecution::Ensemble,
-        _ => ChunkExecution::First,
-    }
 }
 
 /// Evaluates under each seed; the results, one per seed.
@@ -76,7 +66,7 @@ pub fn evaluate_args(
             chains: args.chains,
             seed: args.seed + k,
             ep_len: args.ep_len,
-            suite: args.suite.clone(),
+            suite: args.suite,
             envs: args.envs,
             gifs: if k == 0 { args.gifs } else { 0 },
             gif_dir: Some(out.join("gifs")),
@@ -93,11 +83,8 @@ pub fn evaluate_args(
             )?
         } else {
             let ckpt = args.checkpoint.as_ref().expect("checked");
-            let mut policy = NetworkPolicy::load(
-                ckpt,
-                cfg.envs.min(cfg.chains).max(1),
-                execution(&args.execution),
-            )?;
+            let mut policy =
+                NetworkPolicy::load(ckpt, cfg.envs.min(cfg.chains).max(1), args.execution)?;
             evaluate(&mut policy, name, &SimConfig::default(), &cfg)?
         };
         all.push(r);

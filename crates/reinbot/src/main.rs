@@ -57,14 +57,34 @@ enum Command {
     Bench(bench_cmd::BenchCommand),
 }
 
+/// Lets a closed stdout end the process quietly, as `ls | head` does: Rust ignores SIGPIPE, so
+/// `reinbot … | head` would otherwise panic in `println!`. The server keeps ignoring it, so a
+/// robot that hangs up is an error on that connection, not the end of the server.
+fn default_sigpipe(command: &Command) {
+    let serves = matches!(
+        command,
+        Command::Serve(_) | Command::Bench(bench_cmd::BenchCommand::Serve { .. })
+    );
+    if !serves {
+        // SAFETY: called once at start-up, before any thread is spawned; SIG_DFL is a valid
+        // disposition for SIGPIPE.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
+}
+
 fn main() -> anyhow::Result<()> {
+    use std::io::IsTerminal;
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .init();
     let cli = Cli::parse();
+    default_sigpipe(&cli.command);
     match cli.command {
         Command::Sim(cmd) => sim_cmd::run(cmd),
         Command::Collect(args) => data_cmd::run_collect(args),
@@ -74,16 +94,12 @@ fn main() -> anyhow::Result<()> {
         Command::Train(args) => train_cmd::run(args),
         Command::Plot(args) => train_cmd::plot(args),
         Command::Eval(args) => eval_cmd::run(args),
-        Command::Demo(args) => {
-            let out = args.out.clone().unwrap_or_else(|| "runs/demo".into());
-            study::run_study(
-                "reinbot demo: ReinboT vs GR-1 on mixed-quality data",
-                &study::demo_rows(),
-                &args,
-                &out,
-            )
-            .map(|_| ())
-        }
+        Command::Demo(args) => study::study(
+            "reinbot demo: ReinboT vs GR-1 on mixed-quality data",
+            reinbot_study::demo_rows(),
+            &args,
+            "runs/demo",
+        ),
         Command::Serve(args) => serve_cmd::run(args),
         Command::Model(cmd) => model_cmd::run(cmd),
         Command::Bench(cmd) => bench_cmd::run(cmd),

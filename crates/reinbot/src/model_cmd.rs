@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use burn::prelude::*;
 use clap::{Args, Subcommand};
+use reinbot_core::Preset;
 use reinbot_model::ModelConfig;
 use reinbot_model::minilm::{self, MiniLm};
 
@@ -29,9 +30,8 @@ pub enum ModelCommand {
 
 #[derive(Args)]
 pub struct SummaryArgs {
-    /// tiny, small or paper.
-    #[arg(long, default_value = "small")]
-    preset: String,
+    #[arg(long, value_enum, default_value_t = Preset::Small)]
+    preset: Preset,
     /// A model config file (JSON or TOML) instead of a preset.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -43,9 +43,9 @@ pub struct SummaryArgs {
 }
 
 /// A preset, or a config file read as TOML or JSON by its extension.
-pub fn resolve_config(preset: &str, file: Option<&PathBuf>) -> Result<ModelConfig> {
+pub fn resolve_config(preset: Preset, file: Option<&PathBuf>) -> Result<ModelConfig> {
     match file {
-        None => Ok(ModelConfig::named(preset)?),
+        None => Ok(ModelConfig::for_preset(preset)),
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
@@ -68,7 +68,7 @@ fn default_minilm_dir() -> PathBuf {
 pub fn run(cmd: ModelCommand) -> Result<()> {
     match cmd {
         ModelCommand::Summary(args) => {
-            let mut cfg = resolve_config(&args.preset, args.config.as_ref())?;
+            let mut cfg = resolve_config(args.preset, args.config.as_ref())?;
             if args.gr1 {
                 cfg = cfg.without_rtg();
             }

@@ -60,9 +60,9 @@ pub enum RewardCommand {
     },
 }
 
-fn load_png(path: &Path) -> Result<reinbot_sim::Image> {
+fn load_png(path: &Path) -> Result<reinbot_core::Image> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    reinbot_data::image::decode_png(&bytes)
+    reinbot_core::image::decode_png(&bytes)
         .map_err(|e| anyhow::anyhow!("{}: not a readable PNG: {e}", path.display()))
 }
 
@@ -204,16 +204,18 @@ pub fn run(args: RewardArgs) -> Result<()> {
 
 /// Writes `episode_<e>.png` and `rtg_by_source.png` under `out`.
 fn plot(dir: &Path, e: usize, out: &Path, cfg: &RewardConfig) -> Result<Vec<PathBuf>> {
+    use reinbot_core::plot::histogram_figure;
+    use reinbot_core::vocab::{PerComponent, RewardComponent};
     use reinbot_data::Column;
     use reinbot_reward::dataset::{COMPONENTS, IS_SUBGOAL};
-    use reinbot_reward::plot::{episode_figure, histogram_figure};
+    use reinbot_reward::plot::episode_figure;
     let ds = reinbot_data::LeRobotDataset::open(dir)?;
     let ep = ds.read_episode(e)?;
     let comps = match ep.columns.get(COMPONENTS) {
         Some(Column::F32 { values, .. }) => values
-            .chunks_exact(4)
-            .map(|c| [c[0], c[1], c[2], c[3]])
-            .collect::<Vec<_>>(),
+            .chunks_exact(RewardComponent::COUNT)
+            .map(|c| std::array::from_fn(|i| c[i]))
+            .collect::<Vec<PerComponent<f32>>>(),
         _ => anyhow::bail!(
             "{}: episode {e} has no `{COMPONENTS}` column; run `reinbot reward {}` first",
             dir.display(),
@@ -275,7 +277,7 @@ fn plot(dir: &Path, e: usize, out: &Path, cfg: &RewardConfig) -> Result<Vec<Path
     );
     let fig = episode_figure(&title, &joints, &name_refs, &subgoals, &comps, &total);
     let ep_path = out.join(format!("episode_{e}.png"));
-    reinbot_sim::image_io::write_png(&ep_path, &fig)?;
+    reinbot_core::image::write_png(&ep_path, &fig)?;
     let sum = summarise(dir)?;
     let mut groups: std::collections::BTreeMap<String, Vec<f64>> =
         std::collections::BTreeMap::new();
@@ -291,6 +293,6 @@ fn plot(dir: &Path, e: usize, out: &Path, cfg: &RewardConfig) -> Result<Vec<Path
         30,
     );
     let hist_path = out.join("rtg_by_source.png");
-    reinbot_sim::image_io::write_png(&hist_path, &hist)?;
+    reinbot_core::image::write_png(&hist_path, &hist)?;
     Ok(vec![ep_path, hist_path])
 }

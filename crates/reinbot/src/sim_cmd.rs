@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use reinbot_sim::image_io::{hstack, upscale, write_gif, write_png};
+use reinbot_core::Suite;
+use reinbot_core::image::{hstack, upscale, write_gif, write_png};
 use reinbot_sim::report::{expert_chains, expert_rates};
 use reinbot_sim::{Env, ExpertStyle, SimConfig, Task, Variation, prepare, run_expert};
 
@@ -93,9 +94,9 @@ pub struct Common {
     /// Simulator config file (TOML, fields of `SimConfig`); defaults otherwise.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Scene variation suite: standard, background, distractors, unseen_objects.
-    #[arg(long, default_value = "standard")]
-    suite: String,
+    /// Scene variation suite.
+    #[arg(long, value_enum, default_value_t = Suite::Standard)]
+    suite: Suite,
 }
 
 impl Common {
@@ -104,14 +105,8 @@ impl Common {
             Some(path) => load_config(path)?,
             None => SimConfig::default(),
         };
-        if self.suite != "standard" {
-            cfg.variation = Variation::for_suite(&self.suite).with_context(|| {
-                format!(
-                    "unknown suite `{}`; expected one of {:?}",
-                    self.suite,
-                    reinbot_sim::SUITES
-                )
-            })?;
+        if self.suite != Suite::Standard {
+            cfg.variation = Variation::for_suite(self.suite);
         }
         match &self.config {
             Some(path) => cfg

@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use reinbot_train::{Stage, TrainConfig, TrainOptions, Variant, train};
+use reinbot_core::{Preset, RewardComponent, RewardMode, Stage, Variant};
+use reinbot_train::{TrainConfig, TrainOptions, train};
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -17,22 +18,22 @@ pub struct TrainArgs {
     /// Run directory [default: runs/<variant>-<preset>].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Model preset when no config is given: tiny, small, paper.
-    #[arg(long, default_value = "small")]
-    preset: String,
-    /// reinbot (RTG branch), gr1 (without it) or rwr (return-weighted GR-1) [default: reinbot].
-    #[arg(long, value_parser = ["reinbot", "gr1", "rwr"])]
-    variant: Option<String>,
-    /// pretrain (all episodes) or finetune (language-annotated episodes only) [default: pretrain].
-    #[arg(long, value_parser = ["pretrain", "finetune"])]
-    stage: Option<String>,
+    /// Model preset when no config is given.
+    #[arg(long, value_enum, default_value_t = Preset::Small)]
+    preset: Preset,
+    /// What is trained [default: reinbot].
+    #[arg(long, value_enum)]
+    variant: Option<Variant>,
+    /// Which episodes [default: pretrain].
+    #[arg(long, value_enum)]
+    stage: Option<Stage>,
     /// Start from this run or model directory (fine-tuning).
     #[arg(long)]
     init_from: Option<PathBuf>,
     /// Which return the RTG head learns (and RWR weights by) [default: dense_full].
-    #[arg(long, value_parser = ["sparse", "subgoal_sparse", "dense_single", "dense_full"])]
-    reward_mode: Option<String>,
-    /// Drop reward component i (1..4) from the RTG ("w/o r_i"); repeatable.
+    #[arg(long, value_enum)]
+    reward_mode: Option<RewardMode>,
+    /// Drop reward component r_i (i = 1..4) from the RTG ("w/o r_i"); repeatable.
     #[arg(long)]
     without: Vec<usize>,
     /// Expectile m of the RTG loss.
@@ -82,12 +83,12 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
                 .dataset
                 .clone()
                 .context("give --dataset (or a --config that names one)")?;
-            let variant = args.variant.clone().unwrap_or_else(|| "reinbot".into());
+            let variant = args.variant.unwrap_or(Variant::Reinbot);
             let out = args
                 .out
                 .clone()
                 .unwrap_or_else(|| PathBuf::from(format!("runs/{variant}-{}", args.preset)));
-            TrainConfig::for_preset(&args.preset, &dataset, &out)?
+            TrainConfig::for_preset(args.preset, &dataset, &out)
         }
     };
     if let Some(d) = &args.dataset {
@@ -96,31 +97,26 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     if let Some(o) = &args.out {
         cfg.out = o.clone();
     }
-    if let Some(v) = &args.variant {
-        cfg.variant = match v.as_str() {
-            "gr1" => Variant::Gr1,
-            "rwr" => Variant::Rwr,
-            _ => Variant::Reinbot,
-        };
+    if let Some(v) = args.variant {
+        cfg.variant = v;
     }
-    if let Some(s) = &args.stage {
-        cfg.stage = if s == "finetune" {
-            Stage::Finetune
-        } else {
-            Stage::Pretrain
-        };
+    if let Some(s) = args.stage {
+        cfg.stage = s;
     }
     if let Some(p) = &args.init_from {
         cfg.init_from = Some(p.clone());
     }
-    if let Some(m) = &args.reward_mode {
-        cfg.reward_mode = m.clone();
+    if let Some(m) = args.reward_mode {
+        cfg.reward_mode = m;
     }
     for &i in &args.without {
-        if !(1..=4).contains(&i) {
-            bail!("--without takes a component 1..4, got {i}");
-        }
-        cfg.components[i - 1] = false;
+        let Some(c) = RewardComponent::from_number(i) else {
+            bail!(
+                "--without takes a reward component 1..{}, got {i}",
+                RewardComponent::COUNT
+            );
+        };
+        cfg.components[c.index()] = false;
     }
     if let Some(m) = args.expectile {
         cfg.model.loss.expectile = m;
@@ -169,13 +165,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
     }
     eprintln!(
         "training {} ({} preset, {} stage, reward {}) on {} → {}",
-        cfg.variant.name(),
+        cfg.variant,
         cfg.model.preset,
-        if cfg.stage == Stage::Pretrain {
-            "pretrain"
-        } else {
-            "finetune"
-        },
+        cfg.stage,
         cfg.reward_mode,
         cfg.data.dataset.display(),
         cfg.out.display()
@@ -221,7 +213,7 @@ pub fn plot(args: PlotArgs) -> Result<()> {
     let metrics = args.run.join(reinbot_train::run::METRICS);
     let img = reinbot_train::plot::loss_figure(&metrics, &args.run.display().to_string())?;
     let out = args.run.join("loss.png");
-    reinbot_sim::image_io::write_png(&out, &img)?;
+    reinbot_core::image::write_png(&out, &img)?;
     println!("{}", out.display());
     Ok(())
 }

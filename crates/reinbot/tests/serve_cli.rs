@@ -8,7 +8,6 @@ mod common;
 
 use burn::prelude::*;
 use reinbot_model::{ModelConfig, checkpoint};
-use reinbot_train::Processor;
 
 fn openpi_python() -> PathBuf {
     // openpi-client 0.1.2 imports typing_extensions without declaring it.
@@ -19,10 +18,10 @@ fn openpi_python() -> PathBuf {
 }
 
 fn tiny_checkpoint(dir: &Path) {
-    let model = ModelConfig::preset("tiny").unwrap();
+    let model = ModelConfig::for_preset(reinbot_model::Preset::Tiny);
     let device = Device::flex();
     let net = model.init(&device).unwrap();
-    let processor = Processor::identity(&model);
+    let processor = model.identity_processor();
     checkpoint::save(&net, &serde_json::to_value(&processor).unwrap(), &[], dir).unwrap();
 }
 

@@ -132,3 +132,23 @@ fn a_bad_config_file_names_the_file_and_field() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_closed_stdout_ends_a_command_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    // `reinbot sim tasks | head -0`: the reading end is gone before anything is written.
+    let (reader, writer) = std::io::pipe().expect("a pipe");
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_reinbot"))
+        .args(["sim", "tasks"])
+        .stdout(writer)
+        .output()
+        .expect("run reinbot");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        out.status.success() || out.status.signal() == Some(13),
+        "ended by {:?}: {stderr}",
+        out.status
+    );
+}

@@ -93,6 +93,12 @@ fn a_crash_during_a_checkpoint_write_keeps_the_previous_checkpoint() {
     resume.push("--json");
     let o = reinbot(&resume, &[]);
     ok(&o);
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(log.contains("resuming"), "{log}");
+    assert!(
+        !log.contains('\x1b'),
+        "log lines off a terminal carry no colour codes: {log:?}"
+    );
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(s["steps"], 30);
     assert_eq!(

@@ -1,4 +1,4 @@
-//! LeRobot dataset format v3.0 (DESIGN.md §6), read and written.
+//! LeRobot dataset format v3.0 (docs/DESIGN.md §6), read and written.
 
 pub mod info;
 pub mod read;

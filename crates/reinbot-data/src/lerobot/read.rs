@@ -11,7 +11,7 @@ use arrow_array::{Array, ArrayRef, RecordBatch};
 use arrow_schema::DataType;
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::{ParquetRecordBatchReaderBuilder, RowSelection, RowSelector};
-use reinbot_sim::Image;
+use reinbot_core::Image;
 use serde_json::Value;
 
 use super::info::{CODEBASE_VERSION, EPISODES_PATH, Feature, INDEX_COLUMNS, Info, fill};
@@ -28,8 +28,18 @@ pub struct EpisodeEntry {
     pub data_chunk: i64,
     pub data_file: i64,
     pub from: usize,
-    /// Per video feature: chunk, file, from and to timestamps (s).
-    pub videos: BTreeMap<String, (i64, i64, f64, f64)>,
+    /// Where each video feature's frames of this episode are.
+    pub videos: BTreeMap<String, VideoSpan>,
+}
+
+/// An episode's stretch of one camera's MP4 file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VideoSpan {
+    pub chunk: i64,
+    pub file: i64,
+    /// Seconds into the file where the episode starts and ends.
+    pub from_timestamp: f64,
+    pub to_timestamp: f64,
 }
 
 /// An opened dataset. Episodes are read on demand.
@@ -132,129 +142,158 @@ fn strings(a: &ArrayRef) -> Option<Vec<String>> {
     }
 }
 
-impl LeRobotDataset {
-    /// Opens the dataset at `root` and reads its metadata.
-    pub fn open(root: &Path) -> Result<Self, DataError> {
-        let info_path = root.join("meta/info.json");
-        let info_json = read_json(&info_path)?;
-        let version = info_json
-            .get("codebase_version")
-            .and_then(|v| v.as_str())
-            .unwrap_or("")
-            .to_string();
-        if version != CODEBASE_VERSION {
-            return Err(DataError::Version {
-                file: info_path.display().to_string(),
-                found: version,
-            });
-        }
-        let info: Info = serde_json::from_value(info_json).map_err(|e| DataError::Json {
+/// `meta/info.json`: the version check, the info and its feature list.
+fn read_info(root: &Path) -> Result<(Info, Vec<(String, Feature)>), DataError> {
+    let info_path = root.join("meta/info.json");
+    let info_json = read_json(&info_path)?;
+    let version = info_json
+        .get("codebase_version")
+        .and_then(|v| v.as_str())
+        .unwrap_or("")
+        .to_string();
+    if version != CODEBASE_VERSION {
+        return Err(DataError::Version {
             file: info_path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        let features = info.feature_list().map_err(|message| DataError::Json {
-            file: info_path.display().to_string(),
-            message,
-        })?;
+            found: version,
+        });
+    }
+    let info: Info = serde_json::from_value(info_json).map_err(|e| DataError::Json {
+        file: info_path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let features = info.feature_list().map_err(|message| DataError::Json {
+        file: info_path.display().to_string(),
+        message,
+    })?;
 
-        let tasks_path = root.join("meta/tasks.parquet");
-        let mut tasks: Vec<(i64, String)> = Vec::new();
-        for b in read_parquet(&tasks_path, None)? {
-            let idx = ints(
-                column(&b, "task_index", &tasks_path)?,
-                "task_index",
-                &tasks_path,
-            )?;
-            let names = b
-                .column_by_name("task")
-                .or_else(|| b.column_by_name("__index_level_0__"))
-                .and_then(strings)
-                .ok_or_else(|| DataError::Missing {
-                    file: tasks_path.display().to_string(),
-                    what: "string column `task`".into(),
-                })?;
-            tasks.extend(idx.into_iter().zip(names));
-        }
-        tasks.sort();
-        let tasks: Vec<String> = tasks.into_iter().map(|(_, t)| t).collect();
+    Ok((info, features))
+}
 
-        let mut episodes = Vec::new();
-        let ep_dir = root.join("meta/episodes");
-        let mut ep_files: Vec<PathBuf> = walk_parquet(&ep_dir)?;
-        ep_files.sort();
-        if ep_files.is_empty() {
-            return Err(DataError::Missing {
-                file: root
-                    .join(fill(EPISODES_PATH, None, 0, 0))
-                    .display()
-                    .to_string(),
-                what: "the file".into(),
-            });
-        }
-        let video_keys: Vec<String> = features
-            .iter()
-            .filter(|(_, f)| f.dtype == "video")
-            .map(|(k, _)| k.clone())
-            .collect();
-        for path in ep_files {
-            for b in read_parquet(&path, None)? {
-                let idx = ints(column(&b, "episode_index", &path)?, "episode_index", &path)?;
-                let len = ints(column(&b, "length", &path)?, "length", &path)?;
-                let chunk = ints(
-                    column(&b, "data/chunk_index", &path)?,
-                    "data/chunk_index",
-                    &path,
-                )?;
-                let file = ints(
-                    column(&b, "data/file_index", &path)?,
-                    "data/file_index",
-                    &path,
-                )?;
-                let from = ints(
-                    column(&b, "dataset_from_index", &path)?,
-                    "dataset_from_index",
-                    &path,
-                )?;
-                let task_lists = column(&b, "tasks", &path)?;
-                let task_lists =
-                    task_lists
-                        .as_list_opt::<i32>()
-                        .ok_or_else(|| DataError::Shape {
-                            file: path.display().to_string(),
-                            feature: "tasks".into(),
-                            expected: "list<string>".into(),
-                            found: format!("{}", task_lists.data_type()),
-                        })?;
-                let mut videos: Vec<BTreeMap<String, (i64, i64, f64, f64)>> =
-                    vec![BTreeMap::new(); b.num_rows()];
-                for key in &video_keys {
-                    let col = |s: &str| column(&b, &format!("videos/{key}/{s}"), &path);
-                    let c = ints(col("chunk_index")?, key, &path)?;
-                    let f = ints(col("file_index")?, key, &path)?;
-                    let t0 = floats64(col("from_timestamp")?).unwrap_or_default();
-                    let t1 = floats64(col("to_timestamp")?).unwrap_or_default();
-                    for (r, v) in videos.iter_mut().enumerate() {
-                        v.insert(key.clone(), (c[r], f[r], t0[r], t1[r]));
-                    }
-                }
-                for r in 0..b.num_rows() {
-                    let list = task_lists.value(r);
-                    let names = strings(&list).unwrap_or_default();
-                    episodes.push(EpisodeEntry {
-                        index: idx[r] as usize,
-                        length: len[r] as usize,
-                        tasks: names,
-                        data_chunk: chunk[r],
-                        data_file: file[r],
-                        from: from[r] as usize,
-                        videos: std::mem::take(&mut videos[r]),
-                    });
-                }
+/// `meta/tasks.parquet`: the task strings in task-index order.
+fn read_tasks(root: &Path) -> Result<Vec<String>, DataError> {
+    let tasks_path = root.join("meta/tasks.parquet");
+    let mut tasks: Vec<(i64, String)> = Vec::new();
+    for b in read_parquet(&tasks_path, None)? {
+        let idx = ints(
+            column(&b, "task_index", &tasks_path)?,
+            "task_index",
+            &tasks_path,
+        )?;
+        let names = b
+            .column_by_name("task")
+            .or_else(|| b.column_by_name("__index_level_0__"))
+            .and_then(strings)
+            .ok_or_else(|| DataError::Missing {
+                file: tasks_path.display().to_string(),
+                what: "string column `task`".into(),
+            })?;
+        tasks.extend(idx.into_iter().zip(names));
+    }
+    tasks.sort();
+
+    Ok(tasks.into_iter().map(|(_, t)| t).collect())
+}
+
+/// The episode index: every `meta/episodes/**.parquet` file, sorted by episode index.
+fn read_episode_index(
+    root: &Path,
+    features: &[(String, Feature)],
+) -> Result<Vec<EpisodeEntry>, DataError> {
+    let mut episodes = Vec::new();
+    let ep_dir = root.join("meta/episodes");
+    let mut ep_files: Vec<PathBuf> = walk_parquet(&ep_dir)?;
+    ep_files.sort();
+    if ep_files.is_empty() {
+        return Err(DataError::Missing {
+            file: root
+                .join(fill(EPISODES_PATH, None, 0, 0))
+                .display()
+                .to_string(),
+            what: "the file".into(),
+        });
+    }
+    let video_keys: Vec<String> = features
+        .iter()
+        .filter(|(_, f)| f.dtype == "video")
+        .map(|(k, _)| k.clone())
+        .collect();
+    for path in ep_files {
+        episodes.extend(read_episode_file(&path, &video_keys)?);
+    }
+    episodes.sort_by_key(|e| e.index);
+    Ok(episodes)
+}
+
+/// One episodes parquet file's entries.
+fn read_episode_file(path: &Path, video_keys: &[String]) -> Result<Vec<EpisodeEntry>, DataError> {
+    let mut episodes = Vec::new();
+    for b in read_parquet(path, None)? {
+        let idx = ints(column(&b, "episode_index", path)?, "episode_index", path)?;
+        let len = ints(column(&b, "length", path)?, "length", path)?;
+        let chunk = ints(
+            column(&b, "data/chunk_index", path)?,
+            "data/chunk_index",
+            path,
+        )?;
+        let file = ints(
+            column(&b, "data/file_index", path)?,
+            "data/file_index",
+            path,
+        )?;
+        let from = ints(
+            column(&b, "dataset_from_index", path)?,
+            "dataset_from_index",
+            path,
+        )?;
+        let task_lists = column(&b, "tasks", path)?;
+        let task_lists = task_lists
+            .as_list_opt::<i32>()
+            .ok_or_else(|| DataError::Shape {
+                file: path.display().to_string(),
+                feature: "tasks".into(),
+                expected: "list<string>".into(),
+                found: format!("{}", task_lists.data_type()),
+            })?;
+        let mut videos: Vec<BTreeMap<String, VideoSpan>> = vec![BTreeMap::new(); b.num_rows()];
+        for key in video_keys {
+            let col = |s: &str| column(&b, &format!("videos/{key}/{s}"), path);
+            let c = ints(col("chunk_index")?, key, path)?;
+            let f = ints(col("file_index")?, key, path)?;
+            let t0 = floats64(col("from_timestamp")?).unwrap_or_default();
+            let t1 = floats64(col("to_timestamp")?).unwrap_or_default();
+            for (r, v) in videos.iter_mut().enumerate() {
+                v.insert(
+                    key.clone(),
+                    VideoSpan {
+                        chunk: c[r],
+                        file: f[r],
+                        from_timestamp: t0[r],
+                        to_timestamp: t1[r],
+                    },
+                );
             }
         }
-        episodes.sort_by_key(|e| e.index);
+        for r in 0..b.num_rows() {
+            let list = task_lists.value(r);
+            let names = strings(&list).unwrap_or_default();
+            episodes.push(EpisodeEntry {
+                index: idx[r] as usize,
+                length: len[r] as usize,
+                tasks: names,
+                data_chunk: chunk[r],
+                data_file: file[r],
+                from: from[r] as usize,
+                videos: std::mem::take(&mut videos[r]),
+            });
+        }
+    }
+    Ok(episodes)
+}
 
-        let metas = match read_json(&root.join("meta").join(crate::REINBOT_META)) {
+/// reinbot's per-episode metadata (`meta/reinbot.json`), when the dataset has it.
+fn read_metas(root: &Path) -> Result<Option<Vec<EpisodeMeta>>, DataError> {
+    Ok(
+        match read_json(&root.join("meta").join(crate::REINBOT_META)) {
             Ok(v) => {
                 let list = v.get("episodes").cloned().unwrap_or(Value::Array(vec![]));
                 Some(
@@ -272,12 +311,27 @@ impl LeRobotDataset {
             }
             Err(DataError::Missing { .. }) => None,
             Err(e) => return Err(e),
-        };
-        let stats = match read_json(&root.join("meta/stats.json")) {
-            Ok(Value::Object(m)) => m,
-            Ok(_) | Err(DataError::Missing { .. }) => serde_json::Map::new(),
-            Err(e) => return Err(e),
-        };
+        },
+    )
+}
+
+/// `meta/stats.json` (empty when absent).
+fn read_stats(root: &Path) -> Result<serde_json::Map<String, Value>, DataError> {
+    Ok(match read_json(&root.join("meta/stats.json")) {
+        Ok(Value::Object(m)) => m,
+        Ok(_) | Err(DataError::Missing { .. }) => serde_json::Map::new(),
+        Err(e) => return Err(e),
+    })
+}
+
+impl LeRobotDataset {
+    /// Opens the dataset at `root` and reads its metadata.
+    pub fn open(root: &Path) -> Result<Self, DataError> {
+        let (info, features) = read_info(root)?;
+        let tasks = read_tasks(root)?;
+        let episodes = read_episode_index(root, &features)?;
+        let metas = read_metas(root)?;
+        let stats = read_stats(root)?;
         Ok(Self {
             root: root.to_path_buf(),
             info,
@@ -526,15 +580,19 @@ impl LeRobotDataset {
         feature: &Feature,
         entry: &EpisodeEntry,
     ) -> Result<Vec<Image>, DataError> {
-        let (chunk, file, from_ts, _) =
-            *entry.videos.get(key).ok_or_else(|| DataError::Missing {
-                file: self
-                    .root
-                    .join(fill(EPISODES_PATH, None, 0, 0))
-                    .display()
-                    .to_string(),
-                what: format!("video columns of `{key}`"),
-            })?;
+        let VideoSpan {
+            chunk,
+            file,
+            from_timestamp: from_ts,
+            ..
+        } = *entry.videos.get(key).ok_or_else(|| DataError::Missing {
+            file: self
+                .root
+                .join(fill(EPISODES_PATH, None, 0, 0))
+                .display()
+                .to_string(),
+            what: format!("video columns of `{key}`"),
+        })?;
         let rel = self
             .info
             .video_file(key, chunk, file)
@@ -722,7 +780,7 @@ fn decode_images(
                 what: format!("image bytes of `{key}` in row {i}"),
             });
         }
-        let img = crate::image::decode_png(bytes.value(i))
+        let img = reinbot_core::image::decode_png(bytes.value(i))
             .map_err(|e| DataError::Invalid(format!("{}: `{key}` row {i}: {e}", file.display())))?;
         if img.width != w || img.height != h {
             return Err(shape_error(

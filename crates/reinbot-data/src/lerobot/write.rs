@@ -265,7 +265,7 @@ impl DatasetWriter {
                 };
                 for f in frames {
                     bytes.push(
-                        crate::image::encode_png(f)
+                        reinbot_core::image::encode_png(f)
                             .map_err(|e| DataError::Invalid(format!("{key}: {e}")))?,
                     );
                     acc.add(&f.data);

@@ -1,21 +1,88 @@
-//! PNG and GIF output for camera images, written atomically (temporary name, then rename).
+//! RGB images and their files: PNG bytes in datasets, PNG and GIF files on disk (written
+//! atomically: a temporary name, then a rename).
 
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
-use crate::SimError;
-use crate::render::Image;
+use crate::CoreError;
 
-fn io_err(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
-    move |source| SimError::Io {
+/// An RGB image, row-major, 3 bytes per pixel.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u8>,
+}
+
+impl Image {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![0; (width * height * 3) as usize],
+        }
+    }
+
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = ((y * self.width + x) * 3) as usize;
+        [self.data[i], self.data[i + 1], self.data[i + 2]]
+    }
+}
+
+/// Encodes an RGB frame as a PNG file.
+pub fn encode_png(image: &Image) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, image.width, image.height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Fast);
+        let mut w = enc.write_header().map_err(|e| e.to_string())?;
+        w.write_image_data(&image.data).map_err(|e| e.to_string())?;
+        w.finish().map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+/// Decodes a PNG file (8-bit RGB, RGBA, grey or grey+alpha, or palette) to RGB.
+pub fn decode_png(bytes: &[u8]) -> Result<Image, String> {
+    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = dec.read_info().map_err(|e| e.to_string())?;
+    let mut buf = vec![0; reader.output_buffer_size().ok_or("PNG too large")?];
+    let frame = reader.next_frame(&mut buf).map_err(|e| e.to_string())?;
+    let (w, h) = (frame.width, frame.height);
+    let data = &buf[..frame.buffer_size()];
+    let rgb: Vec<u8> = match frame.color_type {
+        png::ColorType::Rgb => data.to_vec(),
+        png::ColorType::Rgba => data
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
+        png::ColorType::Grayscale => data.iter().flat_map(|g| [*g, *g, *g]).collect(),
+        png::ColorType::GrayscaleAlpha => data
+            .chunks_exact(2)
+            .flat_map(|p| [p[0], p[0], p[0]])
+            .collect(),
+        png::ColorType::Indexed => return Err("palette PNG was not expanded".into()),
+    };
+    Ok(Image {
+        width: w,
+        height: h,
+        data: rgb,
+    })
+}
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> CoreError + '_ {
+    move |source| CoreError::Io {
         path: path.display().to_string(),
         source,
     }
 }
 
-fn encode_err(path: &Path, e: impl std::fmt::Display) -> SimError {
-    SimError::Encode {
+fn encode_err(path: &Path, e: impl std::fmt::Display) -> CoreError {
+    CoreError::Encode {
         path: path.display().to_string(),
         message: e.to_string(),
     }
@@ -25,8 +92,8 @@ fn encode_err(path: &Path, e: impl std::fmt::Display) -> SimError {
 /// truncated file under the final name.
 fn write_atomic(
     path: &Path,
-    write: impl FnOnce(BufWriter<File>) -> Result<(), SimError>,
-) -> Result<(), SimError> {
+    write: impl FnOnce(BufWriter<File>) -> Result<(), CoreError>,
+) -> Result<(), CoreError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }
@@ -39,7 +106,7 @@ fn write_atomic(
 }
 
 /// Saves an RGB image as PNG.
-pub fn write_png(path: &Path, image: &Image) -> Result<(), SimError> {
+pub fn write_png(path: &Path, image: &Image) -> Result<(), CoreError> {
     write_atomic(path, |w| {
         let mut encoder = png::Encoder::new(w, image.width, image.height);
         encoder.set_color(png::ColorType::Rgb);
@@ -53,7 +120,7 @@ pub fn write_png(path: &Path, image: &Image) -> Result<(), SimError> {
 }
 
 /// Saves frames as a looping GIF, `delay_cs` hundredths of a second per frame.
-pub fn write_gif(path: &Path, frames: &[Image], delay_cs: u16) -> Result<(), SimError> {
+pub fn write_gif(path: &Path, frames: &[Image], delay_cs: u16) -> Result<(), CoreError> {
     let Some(first) = frames.first() else {
         return Err(encode_err(path, "no frames"));
     };

@@ -1,0 +1,34 @@
+//! # reinbot-core
+//!
+//! What every reinbot crate shares, with no physics engine and no neural network behind it:
+//! - [`vocab`]: the closed sets of choices (reward modes and components, chunk execution,
+//!   variants, stages, suites, data sources, camera roles, presets), each defined once.
+//! - [`columns`]: dataset column names.
+//! - [`image`]: RGB images, PNG bytes, PNG and GIF files.
+//! - [`plot`]: the figure canvas.
+//! - [`processor`]: raw robot values ↔ the network's normalised inputs and outputs.
+
+pub mod columns;
+pub mod image;
+pub mod plot;
+pub mod processor;
+pub mod vocab;
+
+pub use image::Image;
+pub use processor::Processor;
+pub use vocab::{
+    CameraRole, ChunkExecution, PerComponent, Preset, RewardComponent, RewardMode, Source, Stage,
+    Suite, UnknownName, Variant,
+};
+
+/// Errors from writing images.
+#[derive(Debug, thiserror::Error)]
+pub enum CoreError {
+    #[error("writing {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("encoding {path}: {message}")]
+    Encode { path: String, message: String },
+}

@@ -1,0 +1,354 @@
+//! Closed sets of choices, each defined once: the name a config file, a checkpoint and the
+//! command line use, the full list (for error messages and `--help`), parsing that refuses an
+//! unknown name by listing the valid ones, serde and (with the `clap` feature) `ValueEnum`.
+
+use std::fmt;
+use std::str::FromStr;
+
+/// A name that is not one of a vocabulary's.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {kind} `{given}`; expected one of {}", expected.join(", "))]
+pub struct UnknownName {
+    /// What was being named ("reward mode", "suite", …).
+    pub kind: &'static str,
+    pub given: String,
+    pub expected: Vec<&'static str>,
+}
+
+/// Defines a vocabulary enum: `Variant = "name": "help"` per line.
+macro_rules! vocabulary {
+    (
+        $(#[$meta:meta])*
+        $kind:literal, $vis:vis enum $name:ident {
+            $( $(#[$vmeta:meta])* $variant:ident = $text:literal : $help:literal ),+ $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        $vis enum $name {
+            $( #[doc = $help] $(#[$vmeta])* $variant ),+
+        }
+
+        impl $name {
+            /// Every value, in declaration order.
+            pub const ALL: &'static [$name] = &[$($name::$variant),+];
+
+            /// The name configs, checkpoints and the command line use.
+            pub const fn name(self) -> &'static str {
+                match self { $($name::$variant => $text),+ }
+            }
+
+            /// One line on what the value means (shown by `--help`).
+            pub const fn help(self) -> &'static str {
+                match self { $($name::$variant => $help),+ }
+            }
+
+            /// Every name, in declaration order.
+            pub fn names() -> Vec<&'static str> {
+                Self::ALL.iter().map(|v| v.name()).collect()
+            }
+        }
+
+        impl FromStr for $name {
+            type Err = UnknownName;
+            fn from_str(s: &str) -> Result<Self, UnknownName> {
+                Self::ALL.iter().copied().find(|v| v.name() == s).ok_or_else(|| UnknownName {
+                    kind: $kind,
+                    given: s.to_string(),
+                    expected: Self::names(),
+                })
+            }
+        }
+
+        impl fmt::Display for $name {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+
+        impl serde::Serialize for $name {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str(self.name())
+            }
+        }
+
+        impl<'de> serde::Deserialize<'de> for $name {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                let s = <std::borrow::Cow<'de, str>>::deserialize(d)?;
+                s.parse().map_err(serde::de::Error::custom)
+            }
+        }
+
+        #[cfg(feature = "clap")]
+        impl clap::ValueEnum for $name {
+            fn value_variants<'a>() -> &'a [Self] {
+                Self::ALL
+            }
+            fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+                Some(clap::builder::PossibleValue::new(self.name()).help(self.help()))
+            }
+        }
+    };
+}
+
+vocabulary! {
+    /// Which return the policy is trained on (the paper's Table 1).
+    "reward mode", pub enum RewardMode {
+        Sparse = "sparse": "1 on the last steps of a successful trajectory",
+        SubgoalSparse = "subgoal_sparse": "sparse plus 1 at every sub-goal step",
+        DenseSingle = "dense_single": "the weighted dense total, as a scalar return",
+        DenseFull = "dense_full": "the dense total and each weighted component, as a vector return",
+    }
+}
+
+impl RewardMode {
+    /// Whether the return is built from the dense components r1..r4.
+    pub const fn is_dense(self) -> bool {
+        matches!(self, RewardMode::DenseSingle | RewardMode::DenseFull)
+    }
+
+    /// Length of the return-to-go vector: the total, then (dense_full) one per component.
+    pub const fn rtg_dim(self) -> usize {
+        match self {
+            RewardMode::DenseFull => 1 + RewardComponent::COUNT,
+            _ => 1,
+        }
+    }
+
+    /// The dataset column holding this mode's return-to-go (its first value is the total).
+    pub const fn rtg_column(self) -> &'static str {
+        use crate::columns;
+        match self {
+            RewardMode::Sparse => columns::RTG_SPARSE,
+            RewardMode::SubgoalSparse => columns::RTG_SUBGOAL_SPARSE,
+            RewardMode::DenseSingle | RewardMode::DenseFull => columns::RTG,
+        }
+    }
+
+    /// The dataset column holding this mode's per-step reward.
+    pub const fn reward_column(self) -> &'static str {
+        use crate::columns;
+        match self {
+            RewardMode::Sparse => columns::SPARSE,
+            RewardMode::SubgoalSparse => columns::SUBGOAL_SPARSE,
+            RewardMode::DenseSingle | RewardMode::DenseFull => columns::REWARD,
+        }
+    }
+}
+
+vocabulary! {
+    /// The components of the dense reward (paper §4.1). Their order is the order of the
+    /// `reward.components` column, of every per-component array and of the dense_full RTG
+    /// vector after its total.
+    "reward component", pub enum RewardComponent {
+        SubgoalAchievement = "r1": "sub-goal achievement: proprio MSE, image MSE, SSIM and ORB against the segment's goal",
+        TaskProgress = "r2": "task progress: the fraction of sub-goals reached",
+        Smoothness = "r3": "behaviour smoothness: minus joint speed, acceleration and action changes",
+        Completion = "r4": "task completion: 1 when the episode succeeds",
+    }
+}
+
+/// One value per reward component, in [`RewardComponent::ALL`] order.
+pub type PerComponent<T> = [T; RewardComponent::COUNT];
+
+impl RewardComponent {
+    pub const COUNT: usize = Self::ALL.len();
+
+    /// Position in every per-component array.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The paper's number i of r_i (1-based), as `--without i` takes it.
+    pub const fn number(self) -> usize {
+        self as usize + 1
+    }
+
+    /// The component r_i for the paper's number i.
+    pub fn from_number(i: usize) -> Option<Self> {
+        i.checked_sub(1).and_then(|k| Self::ALL.get(k).copied())
+    }
+
+    /// What it rewards, for tables and figures ("sub-goal achievement").
+    pub fn title(self) -> &'static str {
+        self.help().split(':').next().unwrap_or(self.name())
+    }
+
+    /// Its place in the dense_full RTG vector (after the total).
+    pub const fn rtg_index(self) -> usize {
+        1 + self.index()
+    }
+}
+
+vocabulary! {
+    /// How a predicted action chunk becomes actions at test time.
+    "chunk execution", pub enum ChunkExecution {
+        First = "first": "re-plan every step and execute the chunk's first action (GR-1's loop)",
+        Chunk = "chunk": "execute the whole chunk open-loop, then re-plan",
+        Ensemble = "ensemble": "ACT's temporal ensembling of every chunk's prediction for this step",
+    }
+}
+
+vocabulary! {
+    /// What is trained.
+    "variant", pub enum Variant {
+        Reinbot = "reinbot": "RTG branch, expectile regression, its hidden layer conditioning the actions",
+        Gr1 = "gr1": "the same network without the RTG branch (GR-1)",
+        Rwr = "rwr": "GR-1 with the action loss weighted by the discounted return (RWR)",
+    }
+}
+
+impl Variant {
+    /// Whether the network has the RTG branch.
+    pub const fn has_rtg(self) -> bool {
+        matches!(self, Variant::Reinbot)
+    }
+}
+
+vocabulary! {
+    /// Which training stage, and so which episodes.
+    "stage", pub enum Stage {
+        Pretrain = "pretrain": "all episodes; instructions left empty where there are none",
+        Finetune = "finetune": "language-annotated episodes only, from an earlier run",
+    }
+}
+
+vocabulary! {
+    /// The evaluation suites: the standard scene, or one thing changed out of distribution.
+    "suite", pub enum Suite {
+        Standard = "standard": "the training scene and instructions",
+        UnseenInstructions = "unseen_instructions": "held-out paraphrases of every instruction",
+        Background = "background": "another table colour and texture",
+        Distractors = "distractors": "extra objects on the table",
+        UnseenObjects = "unseen_objects": "blocks of unseen colours and shapes",
+    }
+}
+
+impl Suite {
+    /// Whether the suite changes the instructions rather than the scene.
+    pub const fn heldout_instructions(self) -> bool {
+        matches!(self, Suite::UnseenInstructions)
+    }
+}
+
+vocabulary! {
+    /// Where an episode came from. Mixed-quality training keys on it.
+    "data source", pub enum Source {
+        Expert = "expert": "scripted expert with an instruction",
+        Noisy = "noisy": "expert under action noise (may fail)",
+        Failed = "failed": "a rollout that failed (kept with its success flag)",
+        Play = "play": "long expert task chains stored without instructions",
+        Imported = "imported": "brought in from another format (LeRobot, CALVIN)",
+    }
+}
+
+vocabulary! {
+    /// What a camera is mounted on; it decides its augmentation and which simulator image it
+    /// receives.
+    "camera role", pub enum CameraRole {
+        Static = "static": "a camera fixed in the scene",
+        Gripper = "gripper": "a camera on the gripper or wrist",
+    }
+}
+
+impl CameraRole {
+    /// The role of a camera from its dataset key: a key naming the gripper or the wrist is
+    /// the gripper camera; any other camera is fixed in the scene.
+    pub fn of_key(key: &str) -> Self {
+        let name = key.rsplit('.').next().unwrap_or(key).to_lowercase();
+        if name.contains("gripper") || name.contains("wrist") {
+            CameraRole::Gripper
+        } else {
+            CameraRole::Static
+        }
+    }
+
+    /// The key reinbot's own datasets store this camera under.
+    pub const fn key(self) -> &'static str {
+        match self {
+            CameraRole::Static => crate::columns::STATIC_CAMERA,
+            CameraRole::Gripper => crate::columns::GRIPPER_CAMERA,
+        }
+    }
+
+    /// Random-shift augmentation pad in pixels (GR-1: 10 static, 4 gripper).
+    pub const fn shift_pad(self) -> usize {
+        match self {
+            CameraRole::Static => 10,
+            CameraRole::Gripper => 4,
+        }
+    }
+}
+
+vocabulary! {
+    /// Named network and training sizes.
+    "preset", pub enum Preset {
+        Tiny = "tiny": "tests: a network that trains in seconds",
+        Small = "small": "CPU runs",
+        Paper = "paper": "the published sizes (frozen MAE ViT-B/16, 47M trainable)",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_unknown_names_list_the_valid_ones() {
+        for m in RewardMode::ALL {
+            assert_eq!(m.name().parse::<RewardMode>().unwrap(), *m);
+            let json = serde_json::to_string(m).unwrap();
+            assert_eq!(serde_json::from_str::<RewardMode>(&json).unwrap(), *m);
+        }
+        let e = "dense".parse::<RewardMode>().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "unknown reward mode `dense`; expected one of sparse, subgoal_sparse, dense_single, dense_full"
+        );
+        let e = serde_json::from_str::<Suite>("\"night\"").unwrap_err();
+        assert!(
+            e.to_string().contains("standard, unseen_instructions"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn reward_components_know_their_numbers_and_the_rtg_width_follows() {
+        assert_eq!(RewardComponent::ALL.len(), RewardComponent::COUNT);
+        for (i, c) in RewardComponent::ALL.iter().enumerate() {
+            assert_eq!(c.index(), i);
+            assert_eq!(RewardComponent::from_number(c.number()), Some(*c));
+            assert_eq!(c.name(), format!("r{}", i + 1));
+        }
+        assert_eq!(RewardComponent::from_number(0), None);
+        assert_eq!(
+            RewardComponent::from_number(RewardComponent::COUNT + 1),
+            None
+        );
+        assert_eq!(RewardMode::DenseFull.rtg_dim(), 5);
+        assert_eq!(RewardMode::Sparse.rtg_dim(), 1);
+    }
+
+    #[test]
+    fn camera_roles_come_from_the_key() {
+        assert_eq!(
+            CameraRole::of_key("observation.images.gripper"),
+            CameraRole::Gripper
+        );
+        assert_eq!(
+            CameraRole::of_key("observation.images.wrist_cam"),
+            CameraRole::Gripper
+        );
+        assert_eq!(
+            CameraRole::of_key("observation.images.static"),
+            CameraRole::Static
+        );
+        assert_eq!(
+            CameraRole::of_key("observation.images.top"),
+            CameraRole::Static
+        );
+        for r in CameraRole::ALL {
+            assert_eq!(CameraRole::of_key(r.key()), *r);
+        }
+    }
+}

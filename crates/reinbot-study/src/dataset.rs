@@ -1,0 +1,61 @@
+//! The study's dataset: a recipe collected from the simulator, then rewarded.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use reinbot_data::collect::{Recipe, collect};
+use reinbot_reward::dataset::{CONFIG_FILE, reward_dataset};
+use reinbot_reward::reward::RewardConfig;
+
+use crate::StudyError;
+
+fn bar(show: bool, stage: &str) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{stage:<7} {{bar:30}} {{pos}}/{{len}} episodes [{{elapsed}} < {{eta}}]"
+        ))
+        .expect("static template"),
+    );
+    bar
+}
+
+/// Collects `recipe` into `data` and computes its rewards (default reward config), unless a
+/// rewarded dataset is already there and `force` is off. Returns `data`.
+pub fn prepare_dataset(
+    recipe: &Recipe,
+    data: &Path,
+    force: bool,
+    progress: bool,
+) -> Result<PathBuf, StudyError> {
+    if data.join("meta").join(CONFIG_FILE).exists() && !force {
+        tracing::info!("using the dataset in {}", data.display());
+        return Ok(data.to_path_buf());
+    }
+    let b = bar(progress, "collect");
+    let t = Instant::now();
+    let s = collect(recipe, data, 0, true, &|d, n| {
+        b.set_length(n as u64);
+        b.set_position(d as u64);
+    })?;
+    b.finish_and_clear();
+    tracing::info!(
+        "collected {} episodes ({} frames) in {:.0} s",
+        s.written.episodes,
+        s.written.frames,
+        t.elapsed().as_secs_f64()
+    );
+    let b = bar(progress, "reward");
+    let t = Instant::now();
+    reward_dataset(data, &RewardConfig::default(), true, 0, &|d, n| {
+        b.set_length(n as u64);
+        b.set_position(d as u64);
+    })?;
+    b.finish_and_clear();
+    tracing::info!("rewards computed in {:.0} s", t.elapsed().as_secs_f64());
+    Ok(data.to_path_buf())
+}

@@ -1,0 +1,262 @@
+//! # reinbot-study
+//!
+//! reinbot's main job as a library: a mixed-quality dataset collected from the built-in
+//! simulator and rewarded ([`prepare_dataset`]), one policy trained per study row
+//! (pre-training on all data, fine-tuning on the annotated episodes), each evaluated on
+//! CALVIN-protocol chains, and the table and figures written ([`run_study`]). `reinbot demo`
+//! and `reinbot bench table1|table2|fig5|train` all go through it; the command line keeps
+//! only flags and printing.
+
+mod dataset;
+mod figures;
+pub mod rows;
+mod train;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use reinbot_core::{ChunkExecution, Preset, Suite};
+use reinbot_eval::{EvalConfig, EvalResults, NetworkPolicy, evaluate, table};
+use reinbot_sim::config::SimConfig;
+use serde::Serialize;
+
+pub use dataset::prepare_dataset;
+pub use rows::{Row, demo_rows, fig5_rows, table1_rows, table2_rows};
+
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    #[error("study: {0}")]
+    Config(String),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Data(#[from] reinbot_data::DataError),
+    #[error(transparent)]
+    Reward(#[from] reinbot_reward::dataset::RewardError),
+    #[error(transparent)]
+    Train(#[from] reinbot_train::TrainError),
+    #[error(transparent)]
+    Eval(#[from] reinbot_eval::EvalError),
+    #[error(transparent)]
+    Image(#[from] reinbot_core::CoreError),
+}
+
+pub(crate) fn io_error(path: &Path) -> impl Fn(std::io::Error) -> StudyError + '_ {
+    move |source| StudyError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// Everything a study's rows share: the data, the training budget, the evaluation.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyConfig {
+    /// A built-in recipe name or a recipe TOML file.
+    pub recipe: String,
+    pub preset: Preset,
+    /// Pre-training steps on all data.
+    pub pretrain_steps: usize,
+    /// Fine-tuning steps on the annotated episodes.
+    pub finetune_steps: usize,
+    pub batch: usize,
+    /// Evaluation chains per row.
+    pub chains: usize,
+    /// Steps per subtask.
+    pub ep_len: u32,
+    /// Tasks per chain (CALVIN: 5; 1 gives single-task success rates).
+    pub chain_len: usize,
+    pub seed: u64,
+    /// Environments stepped together in evaluation.
+    pub envs: usize,
+    pub execution: ChunkExecution,
+    /// Collect and evaluate these tasks only (empty: the recipe's).
+    pub tasks: Vec<String>,
+    /// Cameras the networks use (model camera keys, or `none`; empty: all the dataset has).
+    pub cameras: Vec<String>,
+    /// Recollect the dataset and retrain every row.
+    pub force: bool,
+    /// Progress bars on the terminal.
+    #[serde(skip)]
+    pub progress: bool,
+    /// GIFs of the first chains of each row.
+    pub gifs: usize,
+    /// The command that ran the study, recorded in `table.md`.
+    pub command: String,
+}
+
+impl Default for StudyConfig {
+    /// `reinbot demo`'s settings.
+    fn default() -> Self {
+        Self {
+            recipe: "demo".into(),
+            preset: Preset::Small,
+            pretrain_steps: 150,
+            finetune_steps: 50,
+            batch: 8,
+            chains: 20,
+            ep_len: 240,
+            chain_len: reinbot_eval::CALVIN_CHAIN_LEN,
+            seed: 0,
+            envs: 10,
+            execution: ChunkExecution::Ensemble,
+            tasks: Vec::new(),
+            cameras: Vec::new(),
+            force: false,
+            progress: false,
+            gifs: 2,
+            command: String::new(),
+        }
+    }
+}
+
+impl StudyConfig {
+    /// The tasks the study collects and evaluates: `tasks`, else the recipe's.
+    pub fn task_list(&self) -> Result<Vec<String>, StudyError> {
+        if !self.tasks.is_empty() {
+            return Ok(self.tasks.clone());
+        }
+        Ok(reinbot_data::collect::Recipe::load(&self.recipe)?.tasks)
+    }
+}
+
+/// What a study produced.
+#[derive(Debug, Clone)]
+pub struct StudyOutcome {
+    /// Each row's name and evaluation, in row order.
+    pub rows: Vec<(String, EvalResults)>,
+    /// `table.md` as written.
+    pub markdown: String,
+    pub seconds: f64,
+    pub out: PathBuf,
+}
+
+#[derive(Serialize)]
+struct StudyRecord<'a> {
+    rows: Vec<(String, &'a EvalResults, f64)>,
+    #[serde(flatten)]
+    config: &'a StudyConfig,
+    tasks: &'a [String],
+    seconds: f64,
+}
+
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect::<String>()
+        .split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+/// Trains and evaluates every row on the study's dataset (collected and rewarded into
+/// `out/data` unless it is there); writes `table.md`, `table.json`, each row's
+/// `results.json` and the RTG figures into `out`.
+pub fn run_study(
+    title: &str,
+    rows: &[Row],
+    cfg: &StudyConfig,
+    out: &Path,
+) -> Result<StudyOutcome, StudyError> {
+    let started = Instant::now();
+    std::fs::create_dir_all(out).map_err(io_error(out))?;
+    let tasks = cfg.task_list()?;
+    let mut recipe = reinbot_data::collect::Recipe::load(&cfg.recipe)?;
+    recipe.seed = cfg.seed;
+    recipe.tasks = tasks.clone();
+    let data = prepare_dataset(&recipe, &out.join("data"), cfg.force, cfg.progress)?;
+    let mut results = Vec::new();
+    for row in rows {
+        let dir = out.join(slug(&row.name));
+        let model = train::train_row(row, cfg, &data, &dir)?;
+        let eval = EvalConfig {
+            chains: cfg.chains,
+            seed: cfg.seed,
+            ep_len: cfg.ep_len,
+            suite: Suite::Standard,
+            envs: cfg.envs,
+            gifs: cfg.gifs,
+            gif_dir: Some(dir.join("gifs")),
+            progress: cfg.progress,
+            tasks: tasks.clone(),
+            chain_len: cfg.chain_len,
+        };
+        tracing::info!("{}: evaluating {} chains", row.name, eval.chains);
+        let mut policy =
+            NetworkPolicy::load(&model, eval.envs.min(eval.chains).max(1), cfg.execution)
+                .map_err(reinbot_eval::EvalError::from)?;
+        let r = evaluate(&mut policy, &row.name, &SimConfig::default(), &eval)?;
+        let path = dir.join("results.json");
+        std::fs::write(&path, to_json(&r)).map_err(io_error(&path))?;
+        if !r.predicted_rtg.is_empty() {
+            let title = format!(
+                "{}: predicted RTG during evaluation vs the dataset's RTG",
+                r.policy
+            );
+            let path = dir.join("rtg_predicted_vs_data.png");
+            figures::rtg_figure(&data, row.reward_mode, &title, &[&r], &path)?;
+        }
+        results.push((row.name.clone(), r));
+    }
+    figures::dense_rows_figure(&data, rows, &results, out)?;
+    let seconds = started.elapsed().as_secs_f64();
+    let only: Vec<EvalResults> = results.iter().map(|r| r.1.clone()).collect();
+    let markdown = format!(
+        "# {title}\n\npreset `{}`, cameras {}, recipe `{}`, tasks: {}, pre-training {} + fine-tuning {} steps at batch {}, seed {}, {} chains of {}, EP_LEN {}, execution `{}`; {:.0} s in all (`{}`).\n\n{}",
+        cfg.preset,
+        if cfg.cameras.is_empty() {
+            "all".to_string()
+        } else {
+            cfg.cameras.join(", ")
+        },
+        cfg.recipe,
+        if tasks.is_empty() {
+            "all 27".to_string()
+        } else {
+            tasks.join(", ")
+        },
+        cfg.pretrain_steps,
+        cfg.finetune_steps,
+        cfg.batch,
+        cfg.seed,
+        cfg.chains,
+        cfg.chain_len,
+        cfg.ep_len,
+        cfg.execution,
+        seconds,
+        cfg.command,
+        table(&only)
+    );
+    let path = out.join("table.md");
+    std::fs::write(&path, &markdown).map_err(io_error(&path))?;
+    let record = StudyRecord {
+        rows: results
+            .iter()
+            .map(|(n, r)| (n.clone(), r, r.avg_seq_len))
+            .collect(),
+        config: cfg,
+        tasks: &tasks,
+        seconds,
+    };
+    let path = out.join("table.json");
+    std::fs::write(&path, to_json(&record)).map_err(io_error(&path))?;
+    Ok(StudyOutcome {
+        rows: results,
+        markdown,
+        seconds,
+        out: out.to_path_buf(),
+    })
+}
+
+fn to_json(v: &impl Serialize) -> String {
+    serde_json::to_string_pretty(v).expect("study records serialise")
+}

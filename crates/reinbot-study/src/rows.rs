@@ -1,0 +1,145 @@
+//! The rows of the studies: which variant, return and ablation each trains.
+
+use reinbot_core::{RewardComponent, RewardMode, Variant};
+
+/// One row of a study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub name: String,
+    pub variant: Variant,
+    pub reward_mode: RewardMode,
+    /// The reward component left out of the return ("w/o r_i").
+    pub without: Option<RewardComponent>,
+    /// GR-1 trained on the annotated episodes only (no pre-training).
+    pub annotated_only: bool,
+    /// The RTG loss's expectile m (the preset's, 0.9, when `None`).
+    pub expectile: Option<f64>,
+}
+
+impl Row {
+    /// Pre-trained on all data, fine-tuned on the annotated episodes, every reward component.
+    pub fn new(name: impl Into<String>, variant: Variant, reward_mode: RewardMode) -> Self {
+        Self {
+            name: name.into(),
+            variant,
+            reward_mode,
+            without: None,
+            annotated_only: false,
+            expectile: None,
+        }
+    }
+}
+
+/// `reinbot demo`: ReinboT against GR-1 on the same data.
+pub fn demo_rows() -> Vec<Row> {
+    vec![
+        Row::new(
+            "ReinboT (dense, full)",
+            Variant::Reinbot,
+            RewardMode::DenseFull,
+        ),
+        Row::new("GR-1 (all data)", Variant::Gr1, RewardMode::DenseFull),
+    ]
+}
+
+/// The paper's Table 1.
+pub fn table1_rows() -> Vec<Row> {
+    use RewardMode::*;
+    vec![
+        Row {
+            annotated_only: true,
+            ..Row::new("GR-1 (annotated data)", Variant::Gr1, DenseFull)
+        },
+        Row::new("GR-1 (all data)", Variant::Gr1, DenseFull),
+        Row::new("RWR (sparse)", Variant::Rwr, Sparse),
+        Row::new("RWR (sub-goal sparse)", Variant::Rwr, SubgoalSparse),
+        Row::new("RWR (dense)", Variant::Rwr, DenseSingle),
+        Row::new("ReinboT (sparse)", Variant::Reinbot, Sparse),
+        Row::new("ReinboT (sub-goal sparse)", Variant::Reinbot, SubgoalSparse),
+        Row::new("ReinboT (dense, single)", Variant::Reinbot, DenseSingle),
+        Row::new("ReinboT (dense, full)", Variant::Reinbot, DenseFull),
+    ]
+}
+
+/// The paper's Table 2: ReinboT without each reward component, and without the RTG branch.
+pub fn table2_rows() -> Vec<Row> {
+    let without = RewardComponent::ALL.iter().map(|&c| Row {
+        without: Some(c),
+        ..Row::new(
+            format!("w/o {} ({})", c.name(), c.title()),
+            Variant::Reinbot,
+            RewardMode::DenseFull,
+        )
+    });
+    std::iter::once(Row::new(
+        "ReinboT (full)",
+        Variant::Reinbot,
+        RewardMode::DenseFull,
+    ))
+    .chain(without)
+    .chain([Row::new(
+        "w/o ReturnToGo (GR-1)",
+        Variant::Gr1,
+        RewardMode::DenseFull,
+    )])
+    .collect()
+}
+
+/// Fig. 5: ReinboT trained with several expectiles m; the figure overlays each one's predicted
+/// RTG on the dataset's.
+pub fn fig5_rows() -> Vec<Row> {
+    let m = |name: &str, m| Row {
+        expectile: Some(m),
+        ..Row::new(name, Variant::Reinbot, RewardMode::DenseFull)
+    };
+    vec![
+        m("ReinboT m = 0.5", 0.5),
+        m("ReinboT m = 0.7", 0.7),
+        m("ReinboT m = 0.9", 0.9),
+        m("ReinboT m = 0.99", 0.99),
+    ]
+}
+
+/// The rows whose name contains one of `patterns` (case-insensitive; all rows when there are
+/// no patterns). `None` when the patterns select nothing.
+pub fn select(rows: Vec<Row>, patterns: &[String]) -> Option<Vec<Row>> {
+    if patterns.is_empty() {
+        return Some(rows);
+    }
+    let picked: Vec<Row> = rows
+        .into_iter()
+        .filter(|r| {
+            patterns
+                .iter()
+                .any(|p| r.name.to_lowercase().contains(&p.to_lowercase()))
+        })
+        .collect();
+    (!picked.is_empty()).then_some(picked)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_patterns_select_by_name_and_an_empty_selection_is_none() {
+        let rows = table1_rows();
+        let picked = select(rows.clone(), &["gr-1 (all".into(), "FULL".into()]).unwrap();
+        let names: Vec<&str> = picked.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(names, ["GR-1 (all data)", "ReinboT (dense, full)"]);
+        let table2: Vec<String> = table2_rows().into_iter().map(|r| r.name).collect();
+        assert_eq!(
+            table2,
+            [
+                "ReinboT (full)",
+                "w/o r1 (sub-goal achievement)",
+                "w/o r2 (task progress)",
+                "w/o r3 (behaviour smoothness)",
+                "w/o r4 (task completion)",
+                "w/o ReturnToGo (GR-1)"
+            ]
+        );
+        assert_eq!(select(rows.clone(), &[]).unwrap().len(), rows.len());
+        assert!(select(rows, &["nothing like it".into()]).is_none());
+    }
+}

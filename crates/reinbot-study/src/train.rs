@@ -1,0 +1,110 @@
+//! One study row trained: pre-training on all data, then fine-tuning on the annotated
+//! episodes (or, for "annotated data" rows, fine-tuning alone for both budgets).
+
+use std::path::{Path, PathBuf};
+
+use reinbot_core::Stage;
+use reinbot_data::lerobot::LeRobotDataset;
+use reinbot_train::{TrainConfig, TrainOptions, train};
+
+use crate::{Row, StudyConfig, StudyError};
+
+/// The run config of one stage of `row`.
+fn stage_config(
+    row: &Row,
+    cfg: &StudyConfig,
+    data: &Path,
+    stage: Stage,
+    out: PathBuf,
+    steps: usize,
+) -> Result<TrainConfig, StudyError> {
+    let mut t = TrainConfig::for_preset(cfg.preset, data, &out);
+    t.variant = row.variant;
+    t.reward_mode = row.reward_mode;
+    if let Some(c) = row.without {
+        t.components[c.index()] = false;
+    }
+    if let Some(m) = row.expectile {
+        t.model.loss.expectile = m;
+    }
+    t.stage = stage;
+    t.seed = cfg.seed;
+    t.optim.batch = cfg.batch;
+    t.optim.max_steps = Some(steps);
+    t.optim.warmup_epochs = 0.0;
+    t.checkpoint_every = steps.max(1);
+    t.val_every = (steps / 4).max(1);
+    t.val_windows = 64;
+    t.adapt_to_dataset(&LeRobotDataset::open(data)?);
+    if !cfg.cameras.is_empty() {
+        t.use_cameras(&cfg.cameras)?;
+    }
+    Ok(t)
+}
+
+/// Trains a stage unless its final model is already there (and `force` is off).
+fn run_stage(t: &TrainConfig, cfg: &StudyConfig) -> Result<(), StudyError> {
+    if t.out.join("model").join("model.safetensors").exists() && !cfg.force {
+        return Ok(());
+    }
+    let _ = std::fs::remove_dir_all(&t.out);
+    let s = train(
+        t,
+        &TrainOptions {
+            progress: cfg.progress,
+            ..Default::default()
+        },
+    )?;
+    tracing::info!(
+        "  {} steps in {:.0} s ({:.1} samples/s), loss {:.3} → {:.3}",
+        s.steps,
+        s.seconds,
+        s.samples_per_s,
+        s.losses.first().copied().unwrap_or(f32::NAN),
+        s.losses.last().copied().unwrap_or(f32::NAN)
+    );
+    Ok(())
+}
+
+/// Trains `row` under `dir`; the run directory of its final model.
+pub(crate) fn train_row(
+    row: &Row,
+    cfg: &StudyConfig,
+    data: &Path,
+    dir: &Path,
+) -> Result<PathBuf, StudyError> {
+    let mut last = None;
+    if !row.annotated_only && cfg.pretrain_steps > 0 {
+        let t = stage_config(
+            row,
+            cfg,
+            data,
+            Stage::Pretrain,
+            dir.join("pretrain"),
+            cfg.pretrain_steps,
+        )?;
+        tracing::info!("{}: pre-training on all data", row.name);
+        run_stage(&t, cfg)?;
+        last = Some(t.out.clone());
+    }
+    let finetune_steps = if row.annotated_only {
+        cfg.pretrain_steps + cfg.finetune_steps
+    } else {
+        cfg.finetune_steps
+    };
+    if finetune_steps > 0 {
+        let mut t = stage_config(
+            row,
+            cfg,
+            data,
+            Stage::Finetune,
+            dir.join("finetune"),
+            finetune_steps,
+        )?;
+        t.init_from = last.clone();
+        tracing::info!("{}: fine-tuning on annotated data", row.name);
+        run_stage(&t, cfg)?;
+        last = Some(t.out.clone());
+    }
+    last.ok_or_else(|| StudyError::Config("nothing to train: both step counts are 0".into()))
+}

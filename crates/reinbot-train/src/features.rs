@@ -1,0 +1,154 @@
+//! Where a batch's expensive inputs come from: a frozen ViT's features per (camera, episode,
+//! frame), computed once and cached, and a pretrained text encoder's features per distinct
+//! instruction. Training steps and validation draw their batches through the same source.
+
+use std::collections::HashMap;
+use std::sync::Mutex;
+
+use burn::prelude::*;
+use reinbot_model::{ReinboT, TrainBatch};
+
+use crate::TrainError;
+use crate::config::TrainConfig;
+use crate::data::TrainData;
+
+/// Cached frame features, keyed by (camera, episode, frame).
+type FrameCache = Mutex<HashMap<(usize, usize, usize), Vec<f32>>>;
+
+pub(crate) struct FeatureSource {
+    /// `Some` when the ViT is frozen and its features are cached.
+    frames: Option<FrameCache>,
+    /// Pretrained text features per instruction (the empty one included).
+    text: Option<HashMap<String, Vec<f32>>>,
+}
+
+impl FeatureSource {
+    pub(crate) fn new(
+        cfg: &TrainConfig,
+        model: &reinbot_model::ModelConfig,
+        data: &TrainData,
+    ) -> Result<Self, TrainError> {
+        let frames =
+            (model.vision.frozen && cfg.data.feature_cache).then(|| Mutex::new(HashMap::new()));
+        let text = if model.text.encoder == reinbot_model::config::TextEncoderKind::Pretrained {
+            let mut instructions: Vec<String> = data.loader.dataset().tasks().to_vec();
+            instructions.push(String::new());
+            Some(crate::run::pretrained_text_features(
+                &instructions,
+                model.text.feature_dim,
+            )?)
+        } else {
+            None
+        };
+        Ok(Self { frames, text })
+    }
+
+    /// Whether batches take the ViT's features from the cache (then `batch` needs the network).
+    pub(crate) fn caches_frames(&self) -> bool {
+        self.frames.is_some()
+    }
+
+    /// The batch of `windows`. With a feature cache, missing frame features are computed by
+    /// `vit` on `feature_device` and brought to the batch's device by `lift`.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn batch(
+        &self,
+        data: &TrainData,
+        vit: Option<&ReinboT>,
+        windows: &[usize],
+        step_seed: u64,
+        augment: bool,
+        device: &Device,
+        feature_device: &Device,
+        lift: impl Fn(Tensor<3>) -> Tensor<3>,
+    ) -> Result<TrainBatch, TrainError> {
+        let cached = |c: usize, ids: &[Option<(usize, usize)>]| -> Result<Tensor<3>, TrainError> {
+            let (Some(cache), Some(net)) = (&self.frames, vit) else {
+                return Err(TrainError::Data("no frame-feature cache".into()));
+            };
+            features_for(net, data, cache, c, ids, feature_device).map(&lift)
+        };
+        let features: Option<
+            &dyn Fn(usize, &[Option<(usize, usize)>]) -> Result<Tensor<3>, TrainError>,
+        > = if self.frames.is_some() {
+            Some(&cached)
+        } else {
+            None
+        };
+        let (batch, _) = data.batch(
+            windows,
+            step_seed,
+            augment,
+            features,
+            self.text.as_ref(),
+            device,
+        )?;
+        Ok(batch)
+    }
+}
+
+/// Cached ViT features for the frames `ids` of camera `c` ([n, 1 + patches, width]; zeros
+/// for padded slots), computing the missing ones in one batch.
+fn features_for(
+    net: &ReinboT,
+    data: &TrainData,
+    cache: &FrameCache,
+    c: usize,
+    ids: &[Option<(usize, usize)>],
+    device: &Device,
+) -> Result<Tensor<3>, TrainError> {
+    let cam = &net.config().cameras[c];
+    let [h, w] = cam.size;
+    let missing: Vec<(usize, usize)> = {
+        let have = cache.lock().expect("cache lock");
+        let mut m: Vec<(usize, usize)> = ids
+            .iter()
+            .flatten()
+            .copied()
+            .filter(|(e, f)| !have.contains_key(&(c, *e, *f)))
+            .collect();
+        m.sort();
+        m.dedup();
+        m
+    };
+    for chunk in missing.chunks(64) {
+        let mut pixels = Vec::with_capacity(chunk.len() * 3 * h * w);
+        for &(e, f) in chunk {
+            let ep = data.loader.episode(e)?;
+            let img = ep
+                .images
+                .get(&cam.key)
+                .and_then(|v| v.get(f))
+                .ok_or_else(|| {
+                    TrainError::Data(format!("episode {e} frame {f} has no `{}`", cam.key))
+                })?;
+            reinbot_core::processor::image_chw(img, cam.size, (0, 0), &mut pixels)?;
+        }
+        let images =
+            Tensor::<4>::from_data(TensorData::new(pixels, [chunk.len(), 3, h, w]), device);
+        let feats = net.vision.features(images, c);
+        let [n, p, width] = feats.dims();
+        let v: Vec<f32> = feats
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| TrainError::Data(format!("{e:?}")))?;
+        let mut have = cache.lock().expect("cache lock");
+        for (i, &(e, f)) in chunk.iter().enumerate().take(n) {
+            have.insert((c, e, f), v[i * p * width..(i + 1) * p * width].to_vec());
+        }
+    }
+    let patches = (h / net.config().vision.patch) * (w / net.config().vision.patch) + 1;
+    let width = net.config().vision.width;
+    let have = cache.lock().expect("cache lock");
+    let mut out = Vec::with_capacity(ids.len() * patches * width);
+    for id in ids {
+        match id {
+            Some((e, f)) => out.extend_from_slice(&have[&(c, *e, *f)]),
+            None => out.extend(std::iter::repeat_n(0.0, patches * width)),
+        }
+    }
+    Ok(Tensor::from_data(
+        TensorData::new(out, [ids.len(), patches, width]),
+        device,
+    ))
+}
