@@ -18,7 +18,7 @@ pub struct Processor {
     pub state_std: Vec<f32>,
     pub action_mean: Vec<f32>,
     pub action_std: Vec<f32>,
-    /// RTG targets are divided by this (the dataset's largest |total RTG|).
+    /// RTG targets are divided by this (1 for raw returns; see `RtgScale`).
     pub rtg_scale: f32,
     pub reward_mode: RewardMode,
     pub components: PerComponent<bool>,

@@ -190,6 +190,24 @@ vocabulary! {
 }
 
 vocabulary! {
+    /// What the RTG head's targets are divided by. L_RTG is reported on the raw scale either
+    /// way, so the loss weight λ keeps the paper's meaning.
+    "RTG scale", pub enum RtgScale {
+        Raw = "raw": "the returns themselves (the paper's scale)",
+        DatasetMax = "dataset_max": "the dataset's largest |return-to-go| (Reinformer's normalisation)",
+    }
+}
+
+impl Default for RtgScale {
+    /// Normalised targets: with Adam the head learns them (tiny preset, m = 0.5, 400 steps:
+    /// validation R² 0.38 at the paper's λ = 0.001, where raw targets stay below 0), and the
+    /// loss is still reported, and weighted, on the raw scale.
+    fn default() -> Self {
+        RtgScale::DatasetMax
+    }
+}
+
+vocabulary! {
     /// What is trained.
     "variant", pub enum Variant {
         Reinbot = "reinbot": "RTG branch, expectile regression, its hidden layer conditioning the actions",

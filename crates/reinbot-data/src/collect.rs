@@ -53,6 +53,11 @@ pub struct Recipe {
     /// Play chains are cut into episodes of at most this many steps.
     #[serde(default = "default_play_len")]
     pub play_episode_len: usize,
+    /// Sources whose episodes keep their instruction; the others are stored unannotated, as
+    /// the paper's low-quality data is (fine-tuning then sees only these). Default: the clean
+    /// expert demonstrations.
+    #[serde(default = "default_annotated")]
+    pub annotated: Vec<Source>,
 }
 
 fn default_sloppiness() -> f32 {
@@ -63,6 +68,9 @@ fn default_noise_levels() -> Vec<f32> {
 }
 fn default_play_len() -> usize {
     120
+}
+fn default_annotated() -> Vec<Source> {
+    vec![Source::Expert]
 }
 
 impl Recipe {
@@ -79,6 +87,7 @@ impl Recipe {
             noise_levels: default_noise_levels(),
             play_chains: 0,
             play_episode_len: default_play_len(),
+            annotated: default_annotated(),
         };
         match name {
             "tiny" => Some(Recipe {
@@ -288,12 +297,15 @@ fn run_job(
                 rec.record(env, a)
             })?;
             let train = task.training_instructions();
-            let instruction = train[rng.random_range(0..train.len())].clone();
+            let mut instruction = train[rng.random_range(0..train.len())].clone();
             let source = match (out.success, noise > 0.0) {
                 (false, _) => Source::Failed,
                 (true, false) => Source::Expert,
                 (true, true) => Source::Noisy,
             };
+            if !recipe.annotated.contains(&source) {
+                instruction.clear();
+            }
             let meta = EpisodeMeta {
                 source,
                 sim_task: task.name(),

@@ -16,6 +16,8 @@ pub struct DatasetSummary {
     pub tasks: BTreeMap<String, usize>,
     /// Source (expert, noisy, failed, play, imported) → number of episodes.
     pub sources: BTreeMap<String, usize>,
+    /// Source → number of its episodes with an instruction (what fine-tuning trains on).
+    pub annotated: BTreeMap<String, usize>,
     /// Fraction of episodes that succeeded.
     pub success_rate: f64,
     /// Feature → dtype and shape.
@@ -30,11 +32,13 @@ pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
             .entry(e.tasks.first().cloned().unwrap_or_default())
             .or_insert(0) += 1;
     }
+    let mut annotated = BTreeMap::new();
     let flags = ds.success_flags()?;
-    for i in 0..ds.num_episodes() {
-        *sources
-            .entry(ds.episode_meta(i).source.name().to_string())
-            .or_insert(0) += 1;
+    for (i, e) in ds.episodes().iter().enumerate() {
+        let source = ds.episode_meta(i).source.name().to_string();
+        *sources.entry(source.clone()).or_insert(0) += 1;
+        let labelled = e.tasks.first().is_some_and(|t| !t.is_empty());
+        *annotated.entry(source).or_insert(0) += labelled as usize;
     }
     let features = ds
         .features()
@@ -47,6 +51,7 @@ pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
         fps: ds.fps(),
         tasks,
         sources,
+        annotated,
         success_rate: flags.iter().filter(|s| **s).count() as f64 / flags.len().max(1) as f64,
         features,
     })

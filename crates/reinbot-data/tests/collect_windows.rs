@@ -48,9 +48,9 @@ fn collection_mixes_sources_and_is_the_same_for_any_number_of_workers() {
         let ep = da.read_episode(i).unwrap();
         let m = &ep.meta;
         assert_eq!(
-            m.source == Source::Play,
-            ep.instruction.is_empty(),
-            "only play has no instruction"
+            m.source == Source::Expert,
+            !ep.instruction.is_empty(),
+            "only the clean expert demonstrations are annotated (the recipe's default)"
         );
         assert_eq!(ep.images[STATIC_CAMERA][0].width, 32);
         assert_eq!(ep.images[GRIPPER_CAMERA][0].width, 16);
@@ -72,6 +72,15 @@ fn collection_mixes_sources_and_is_the_same_for_any_number_of_workers() {
         "{}",
         summary.success_rate
     );
+    assert_eq!(summary.annotated["expert"], summary.sources["expert"]);
+    assert_eq!(summary.annotated.get("noisy").copied().unwrap_or(0), 0);
+    // A recipe can annotate the noisy rollouts too.
+    let mut noisy_too = tiny();
+    noisy_too.annotated = vec![Source::Expert, Source::Noisy];
+    let n = tmp.path().join("n");
+    collect(&noisy_too, &n, 2, false, &|_, _| {}).unwrap();
+    let s = summarise(&LeRobotDataset::open(&n).unwrap()).unwrap();
+    assert_eq!(s.annotated["noisy"], s.sources["noisy"]);
     // Another seed gives other episodes.
     let mut other = tiny();
     other.seed = 9;

@@ -207,6 +207,7 @@ pub fn synthetic_batch(
                 .rtg
                 .as_ref()
                 .map(|r| normal(vec![batch, t, r.dim]).reshape([batch, t, r.dim])),
+            rtg_scale: 1.0,
             arm: normal(vec![batch, t, k, a]).reshape([batch, t, k, a]),
             gripper_open: coin(vec![batch, t, k]).float().reshape([batch, t, k]),
             chunk_present: Tensor::<1>::from_floats(present.as_slice(), device)

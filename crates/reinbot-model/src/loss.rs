@@ -13,8 +13,12 @@ use crate::vision::patchify;
 pub struct Targets {
     /// [b, t], 1 for real steps.
     pub valid: Tensor<2>,
-    /// [b, t, rtg dim], already divided by the dataset's RTG scale.
+    /// [b, t, rtg dim], already divided by `rtg_scale`.
     pub rtg: Option<Tensor<3>>,
+    /// What the RTG targets were divided by (1: raw returns). L_RTG is reported on the raw
+    /// scale (the expectile loss times `rtg_scale²`), so that λ means what it means in the
+    /// paper whatever the network's output scale.
+    pub rtg_scale: f64,
     /// [b, t, k, arm] normalised.
     pub arm: Tensor<4>,
     /// [b, t, k] in {0, 1}: gripper open.
@@ -33,7 +37,10 @@ pub struct Targets {
 #[derive(Debug, Clone)]
 pub struct Losses {
     pub total: Tensor<1>,
+    /// L_RTG on the raw return scale.
     pub rtg: Option<Tensor<1>>,
+    /// λ, to log λ·L_RTG beside the action loss.
+    pub rtg_weight: f64,
     pub arm: Tensor<1>,
     pub gripper: Tensor<1>,
     pub image: Option<Tensor<1>>,
@@ -46,7 +53,9 @@ impl Losses {
         let v = |t: &Tensor<1>| t.clone().into_scalar::<f32>();
         let mut out = vec![("total", v(&self.total))];
         if let Some(r) = &self.rtg {
-            out.push(("rtg", v(r)));
+            let r = v(r);
+            out.push(("rtg", r));
+            out.push(("rtg_weighted", r * self.rtg_weight as f32));
         }
         out.push(("arm", v(&self.arm)));
         out.push(("gripper", v(&self.gripper)));
@@ -139,10 +148,8 @@ pub fn reinbot_loss(
         (Some(pred), Some(target)) => {
             let d = target.dims()[2];
             let e = expectile(pred.rtg.clone(), target.clone(), loss.expectile);
-            Some(masked_mean(
-                e,
-                valid.clone().reshape([b, t, 1]).expand([b, t, d]),
-            ))
+            let mean = masked_mean(e, valid.clone().reshape([b, t, 1]).expand([b, t, d]));
+            Some(mean * y.rtg_scale.powi(2))
         }
         _ => None,
     };
@@ -178,6 +185,7 @@ pub fn reinbot_loss(
     Losses {
         total,
         rtg,
+        rtg_weight: loss.rtg,
         arm,
         gripper,
         image,

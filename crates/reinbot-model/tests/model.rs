@@ -296,3 +296,28 @@ fn a_chunk_past_the_episode_end_is_not_read_by_the_style_encoder() {
     let d = (mu1 - mu2).abs().max().into_scalar::<f32>();
     assert!(d < 1e-5, "posterior moved by {d}");
 }
+
+#[test]
+fn the_rtg_loss_is_reported_on_the_raw_return_scale() {
+    // Targets divided by s, predictions in the same units: L_RTG is the loss on the raw
+    // returns, s² times the loss on the scaled ones, and λ·L_RTG is what the total adds.
+    let cfg = tiny();
+    let device = Device::flex();
+    device.seed(3);
+    let net = cfg.init(&device).unwrap();
+    let mut batch = synthetic_batch(&cfg, 2, 1, &device);
+    device.seed(4);
+    let (unscaled, _) = net.loss(&batch).unwrap();
+    batch.targets.rtg_scale = 4.0;
+    device.seed(4);
+    let (scaled, _) = net.loss(&batch).unwrap();
+    let value = |l: &reinbot_model::loss::Losses, k: &str| {
+        l.values().into_iter().find(|(n, _)| *n == k).unwrap().1
+    };
+    let (r1, r4) = (value(&unscaled, "rtg"), value(&scaled, "rtg"));
+    assert!((r4 - 16.0 * r1).abs() < 1e-4 * r4, "{r1} → {r4}");
+    let lambda = cfg.loss.rtg as f32;
+    assert!((value(&scaled, "rtg_weighted") - lambda * r4).abs() < 1e-6 * r4);
+    let added = value(&scaled, "total") - value(&unscaled, "total");
+    assert!((added - lambda * (r4 - r1)).abs() < 1e-3 * added.abs().max(1.0), "{added}");
+}

@@ -27,6 +27,35 @@ pub struct SubgoalConfig {
     pub stop_buffer: usize,
     /// Keypoints closer than this many steps merge into the later one (**ours**).
     pub min_gap: usize,
+    /// **Ours**, for noisy data: where the trajectory's noise floor (below) exceeds `vel_eps`,
+    /// joint velocities are averaged over `vel_window` steps on each side (0, or a clean
+    /// trajectory: ARM's per-step differences).
+    pub vel_window: usize,
+    /// **Ours**: a joint also counts as still while its averaged speed stays within this many
+    /// standard deviations of the trajectory's own noise floor (estimated from the spread of
+    /// its second differences; ≈ 0 for a clean trajectory). 0: `vel_eps` alone.
+    pub noise_sigmas: f32,
+    /// **Ours**: a gripper change counts once the new state has held this many steps, so a
+    /// noisy command that flickers is not a sub-goal each time (1: every change).
+    pub gripper_debounce: usize,
+}
+
+impl SubgoalConfig {
+    /// **Ours**, for data under action noise: velocities averaged over 3 steps each side,
+    /// stillness thresholds raised by 3 σ of the trajectory's noise floor, gripper changes
+    /// held 2 steps, 8 steps between stops. Against the simulator's recorded phase boundaries
+    /// (`reinbot bench subgoals --per-task 3`, sloppiness 0.5, ±2 steps) it finds 93% / 90% /
+    /// 82% of them at noise 0.05 / 0.1 / 0.15 where the default (ARM's rule) finds 62% / 54%
+    /// / 53%, at a lower precision (76% / 69% / 57% against 74% / 92% / 99%).
+    pub fn noise_robust() -> Self {
+        Self {
+            vel_window: 3,
+            noise_sigmas: 3.0,
+            gripper_debounce: 2,
+            stop_buffer: 8,
+            ..Self::default()
+        }
+    }
 }
 
 impl Default for SubgoalConfig {
@@ -37,6 +66,9 @@ impl Default for SubgoalConfig {
             vel_eps: 0.02,
             stop_buffer: 4,
             min_gap: 2,
+            vel_window: 0,
+            noise_sigmas: 0.0,
+            gripper_debounce: 1,
         }
     }
 }
@@ -55,6 +87,71 @@ pub fn joint_velocities(joints: &[Vec<f32>], fps: f32) -> Vec<Vec<f32>> {
         .collect()
 }
 
+/// Velocities averaged over `w` steps on each side, `(q[t+w] - q[t-w]) / (2w) * fps`, the
+/// window cut at the ends; `w = 0` is [`joint_velocities`].
+pub fn smoothed_velocities(joints: &[Vec<f32>], fps: f32, w: usize) -> Vec<Vec<f32>> {
+    if w == 0 {
+        return joint_velocities(joints, fps);
+    }
+    let n = joints.len();
+    (0..n)
+        .map(|t| {
+            let (a, b) = (t.saturating_sub(w), (t + w).min(n - 1));
+            let span = (b - a).max(1) as f32;
+            joints[b]
+                .iter()
+                .zip(&joints[a])
+                .map(|(q1, q0)| (q1 - q0) / span * fps)
+                .collect()
+        })
+        .collect()
+}
+
+/// Per joint, the standard deviation of the per-step increments' noise, from the median
+/// absolute deviation of the second differences (robust to the motion itself, which changes
+/// slowly): σ̂ = 1.4826 · MAD(Δ²q) / √2.
+pub fn increment_noise(joints: &[Vec<f32>]) -> Vec<f32> {
+    let dims = joints.first().map_or(0, |j| j.len());
+    (0..dims)
+        .map(|d| {
+            let second: Vec<f32> = joints
+                .windows(3)
+                .map(|w| w[2][d] - 2.0 * w[1][d] + w[0][d])
+                .collect();
+            if second.is_empty() {
+                return 0.0;
+            }
+            let med = median(second.clone());
+            let mad = median(second.iter().map(|x| (x - med).abs()).collect());
+            1.4826 * mad / std::f32::consts::SQRT_2
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f32>) -> f32 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// The gripper's open state with flickers shorter than `hold` steps removed: a change takes
+/// effect only when the new state holds for `hold` steps.
+pub fn debounced_open(gripper: &[f32], hold: usize) -> Vec<bool> {
+    let raw: Vec<bool> = gripper.iter().map(|g| *g > 0.0).collect();
+    let hold = hold.max(1);
+    let mut out = Vec::with_capacity(raw.len());
+    let mut state = raw.first().copied().unwrap_or(true);
+    for t in 0..raw.len() {
+        if raw[t] != state {
+            let end = (t + hold).min(raw.len());
+            if raw[t..end].iter().all(|&x| x == raw[t]) {
+                state = raw[t];
+            }
+        }
+        out.push(state);
+    }
+    out
+}
+
 /// Critical steps of a trajectory, ascending; the last step is always included.
 /// `joints[t]` are joint positions, `gripper[t]` the gripper signal (> 0 open).
 pub fn detect(joints: &[Vec<f32>], gripper: &[f32], fps: f32, cfg: &SubgoalConfig) -> Vec<usize> {
@@ -62,13 +159,31 @@ pub fn detect(joints: &[Vec<f32>], gripper: &[f32], fps: f32, cfg: &SubgoalConfi
     if n == 0 {
         return Vec::new();
     }
-    let open: Vec<bool> = gripper.iter().map(|g| *g > 0.0).collect();
-    let vel = joint_velocities(joints, fps);
+    let open = debounced_open(gripper, cfg.gripper_debounce);
+    // A clean trajectory keeps ARM's rule; a noisy one (its noise floor above `vel_eps`) is
+    // judged on averaged velocities against thresholds raised by that floor.
+    let noise = increment_noise(joints);
+    let noisy = noise
+        .iter()
+        .any(|s| cfg.noise_sigmas * s * fps > cfg.vel_eps);
+    let window = if noisy { cfg.vel_window } else { 0 };
+    let vel = smoothed_velocities(joints, fps, window);
+    let floor_scale = cfg.noise_sigmas * fps / ((2 * window).max(1) as f32).sqrt();
+    // Per joint: the speed below which it counts as still.
+    let eps: Vec<f32> = noise
+        .into_iter()
+        .map(|s| cfg.vel_eps + if noisy { floor_scale * s } else { 0.0 })
+        .collect();
     let mut keys = Vec::new();
     let mut buffer = 0usize;
     for t in 0..n {
         let changed = t > 0 && open[t] != open[t - 1];
-        let still = vel[t].iter().all(|v| v.abs() <= cfg.vel_eps);
+        let speed = vel[t]
+            .iter()
+            .zip(&eps)
+            .map(|(v, e)| v.abs() / e.max(1e-12))
+            .fold(0.0f32, f32::max);
+        let still = speed <= 1.0;
         let steady = t >= 2
             && t + 1 < n
             && open[t] == open[t - 1]
@@ -185,6 +300,50 @@ mod tests {
         );
         assert_eq!(keys.last(), Some(&5));
         assert!(keys.windows(2).all(|w| w[1] - w[0] >= 3), "{keys:?}");
+    }
+
+    /// Move at 1 unit/s for 20 steps, rest 20 steps, move again, all under ±0.004 jitter
+    /// per step (10 Hz: the jitter alone is a speed of up to 0.08 > `vel_eps`).
+    fn noisy_rest() -> Vec<Vec<f32>> {
+        let mut q = 0.0f32;
+        (0..60)
+            .map(|t| {
+                if !(20..40).contains(&t) {
+                    q += 0.1;
+                }
+                let jitter = if t % 2 == 0 { 0.004 } else { -0.004 };
+                vec![q + jitter, jitter]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_rest_under_noise_is_found_by_the_noise_robust_rule_only() {
+        let q = noisy_rest();
+        let g = vec![1.0; q.len()];
+        let arm = detect(&q, &g, 10.0, &SubgoalConfig::default());
+        assert_eq!(arm, vec![59], "ARM's rule sees no rest under the jitter");
+        let robust = detect(&q, &g, 10.0, &SubgoalConfig::noise_robust());
+        assert_eq!(robust.len(), 2, "{robust:?}");
+        assert!(
+            robust[0].abs_diff(20) <= 3,
+            "the rest starts near step 20: {robust:?}"
+        );
+        // The noise floor sees the jitter (its increments are ±0.008) on both joints.
+        let floor = increment_noise(&q);
+        assert!(floor.iter().all(|s| (0.005..0.05).contains(s)), "{floor:?}");
+        // A clean trajectory has no noise floor.
+        assert!(increment_noise(&line(&[0.0, 0.1, 0.2, 0.3]))[0] < 1e-6);
+    }
+
+    #[test]
+    fn a_one_step_gripper_flicker_is_debounced() {
+        let g = [1.0, 1.0, -1.0, 1.0, 1.0, -1.0, -1.0, -1.0];
+        assert_eq!(
+            debounced_open(&g, 2),
+            [true, true, true, true, true, false, false, false]
+        );
+        assert_eq!(debounced_open(&g, 1), g.map(|x| x > 0.0));
     }
 
     #[test]

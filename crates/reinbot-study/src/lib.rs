@@ -10,6 +10,7 @@
 mod dataset;
 mod figures;
 pub mod rows;
+pub mod subgoals;
 mod train;
 
 use std::path::{Path, PathBuf};

@@ -3,7 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use reinbot_core::vocab::{CameraRole, PerComponent, Preset, RewardComponent, RewardMode};
+use reinbot_core::vocab::{
+    CameraRole, PerComponent, Preset, RewardComponent, RewardMode, RtgScale,
+};
 pub use reinbot_core::{Stage, Variant};
 use reinbot_model::{ModelConfig, PresetSpec};
 use serde::{Deserialize, Serialize};
@@ -48,6 +50,9 @@ pub struct DataConfig {
     pub state_gripper: usize,
     /// Index of `action` that is the gripper command (> 0 open); the others are the arm.
     pub action_gripper: usize,
+    /// What the RTG targets are divided by (L_RTG is on the raw scale either way).
+    #[serde(default)]
+    pub rtg_scale: RtgScale,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -107,6 +112,7 @@ impl TrainConfig {
                 state_arm: (0..6).collect(),
                 state_gripper: 11,
                 action_gripper: 4,
+                rtg_scale: RtgScale::DatasetMax,
             },
             model,
             optim: OptimConfig {

@@ -415,6 +415,7 @@ impl TrainData {
                 targets: Targets {
                     valid: f2(valid, [b, t]),
                     rtg,
+                    rtg_scale: self.processor.rtg_scale as f64,
                     arm: Tensor::<1>::from_data(
                         TensorData::new(cat(&|s| &s.arm), [b * t * k * aa]),
                         device,

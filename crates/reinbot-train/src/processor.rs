@@ -1,7 +1,8 @@
 //! The processor ([`reinbot_core::Processor`]) a training run fits from its dataset's
 //! statistics and saves in every checkpoint.
 
-use reinbot_core::columns::{ACTION, RTG, STATE};
+use reinbot_core::RtgScale;
+use reinbot_core::columns::{ACTION, STATE};
 pub use reinbot_core::processor::{Processor, image_chw};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_model::ModelConfig;
@@ -72,11 +73,14 @@ pub fn processor_from_dataset(
         });
     }
     let floor = |v: Vec<f32>| v.into_iter().map(|x| x.max(1e-4)).collect::<Vec<f32>>();
-    let rtg_scale = ds
-        .stats(RTG)
-        .map(|r| r.max[0].abs().max(r.min[0].abs()) as f32)
-        .filter(|x| *x > 1e-6)
-        .unwrap_or(1.0);
+    let rtg_scale = match cfg.data.rtg_scale {
+        RtgScale::Raw => 1.0,
+        RtgScale::DatasetMax => ds
+            .stats(cfg.reward_mode.rtg_column())
+            .map(|r| r.max[0].abs().max(r.min[0].abs()) as f32)
+            .filter(|x| *x > 1e-6)
+            .unwrap_or(1.0),
+    };
     for c in &model.cameras {
         if !ds.features().iter().any(|(k, _)| k == &c.key) {
             return Err(TrainError::Data(format!(

@@ -208,6 +208,56 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary, Train
     })
 }
 
+/// How well the predicted total RTG fits its target over valid steps: R² = 1 − SSE / SST.
+#[derive(Debug, Default)]
+struct RtgFit {
+    n: f64,
+    sum: f64,
+    sum_sq: f64,
+    sse: f64,
+}
+
+impl RtgFit {
+    /// Adds the total (first) RTG value of every valid step: `pred` and `target` [b, t, d],
+    /// `valid` [b, t].
+    fn add(
+        &mut self,
+        pred: &Tensor<3>,
+        target: &Tensor<3>,
+        valid: &Tensor<2>,
+    ) -> Result<(), TrainError> {
+        let host = |t: Tensor<3>| -> Result<Vec<f32>, TrainError> {
+            let [b, s, _] = t.dims();
+            t.slice([0..b, 0..s, 0..1])
+                .into_data()
+                .try_to_vec::<f32>()
+                .map_err(|e| TrainError::Data(format!("{e:?}")))
+        };
+        let (p, y) = (host(pred.clone())?, host(target.clone())?);
+        let v = valid
+            .clone()
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| TrainError::Data(format!("{e:?}")))?;
+        for ((p, y), v) in p.iter().zip(&y).zip(&v) {
+            if *v > 0.5 {
+                let (p, y) = (*p as f64, *y as f64);
+                self.n += 1.0;
+                self.sum += y;
+                self.sum_sq += y * y;
+                self.sse += (y - p).powi(2);
+            }
+        }
+        Ok(())
+    }
+
+    /// `None` without steps or without variance in the targets.
+    fn r2(&self) -> Option<f64> {
+        let sst = self.sum_sq - self.sum * self.sum / self.n.max(1.0);
+        (self.n > 1.0 && sst > 1e-12).then(|| 1.0 - self.sse / sst)
+    }
+}
+
 /// What one optimiser step did.
 struct StepOutcome {
     net: ReinboT,
@@ -376,6 +426,7 @@ impl<'a> Trainer<'a> {
         let plain = Device::flex();
         let mut sums: HashMap<&'static str, f64> = HashMap::new();
         let mut batches = 0usize;
+        let mut fit = RtgFit::default();
         for (i, chunk) in self.val_windows.chunks(self.batch).enumerate() {
             let batch = self.features.batch(
                 &self.data,
@@ -387,16 +438,30 @@ impl<'a> Trainer<'a> {
                 &plain,
                 |t| t,
             )?;
-            let (losses, _) = net.loss(&batch)?;
+            let (losses, out) = net.loss(&batch)?;
             for (k, v) in losses.values() {
                 *sums.entry(k).or_default() += v as f64;
             }
+            if let (Some(pred), Some(target)) = (&out.rtg, &batch.targets.rtg) {
+                fit.add(&pred.rtg, target, &batch.targets.valid)?;
+            }
             batches += 1;
         }
-        let mean: Vec<(&str, f32)> = ["total", "rtg", "arm", "gripper", "image", "kl"]
-            .iter()
-            .filter_map(|k| sums.get(k).map(|v| (*k, (*v / batches as f64) as f32)))
-            .collect();
+        let mut mean: Vec<(&str, f32)> = [
+            "total",
+            "rtg",
+            "rtg_weighted",
+            "arm",
+            "gripper",
+            "image",
+            "kl",
+        ]
+        .iter()
+        .filter_map(|k| sums.get(k).map(|v| (*k, (*v / batches as f64) as f32)))
+        .collect();
+        if let Some(r2) = fit.r2() {
+            mean.push(("rtg_r2", r2 as f32));
+        }
         let total = mean
             .iter()
             .find(|(k, _)| *k == "total")

@@ -18,6 +18,27 @@ pub enum BenchCommand {
     /// Fig. 5: ReinboT trained with expectile m = 0.5, 0.7, 0.9, 0.99; their predicted RTG
     /// against the dataset's in one histogram (runs/fig5/rtg_predicted_vs_data.png).
     Fig5(crate::study::StudyArgs),
+    /// The sub-goal detector against the simulator experts' recorded phase boundaries, at
+    /// each action-noise level: precision and recall within --tol steps, for the config's
+    /// rule (default: ARM's) beside the noise-robust one.
+    Subgoals {
+        #[arg(long, value_delimiter = ',', default_value = "0,0.05,0.1,0.15,0.3,0.5")]
+        noise: Vec<f32>,
+        /// Episodes per task and noise level.
+        #[arg(long, default_value_t = 4)]
+        per_task: usize,
+        #[arg(long, default_value_t = 0.5)]
+        sloppiness: f32,
+        #[arg(long, default_value_t = 2)]
+        tol: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Reward config (TOML) whose `subgoals` section is scored [default: the defaults].
+        #[arg(long)]
+        config: Option<std::path::PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Training samples/s through the data pipeline per preset: trainable ViT, frozen ViT
     /// without and with the per-frame feature cache.
     Train {
@@ -94,6 +115,54 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             &args,
             "runs/table2",
         ),
+        BenchCommand::Subgoals {
+            noise,
+            per_task,
+            sloppiness,
+            tol,
+            seed,
+            config,
+            json,
+        } => {
+            let rules = [
+                ("config", crate::reward_cmd::load_config(&config)?.subgoals),
+                (
+                    "noise_robust",
+                    reinbot_reward::subgoal::SubgoalConfig::noise_robust(),
+                ),
+            ];
+            let mut all = serde_json::Map::new();
+            if !json {
+                println!(
+                    "{:<13} {:>6} {:>9} {:>9} {:>9} {:>10} {:>8}",
+                    "rule", "noise", "episodes", "detected", "recorded", "precision", "recall"
+                );
+            }
+            for (name, cfg) in rules {
+                let scores = reinbot_study::subgoals::score_subgoals(
+                    &cfg, &noise, per_task, sloppiness, tol, seed,
+                )?;
+                if !json {
+                    for s in &scores {
+                        println!(
+                            "{:<13} {:>6} {:>9} {:>9} {:>9} {:>10.3} {:>8.3}",
+                            name,
+                            s.noise,
+                            s.episodes,
+                            s.detected,
+                            s.recorded,
+                            s.precision,
+                            s.recall
+                        );
+                    }
+                }
+                all.insert(name.into(), serde_json::to_value(&scores)?);
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&all)?);
+            }
+            Ok(())
+        }
         BenchCommand::Train {
             dataset,
             presets,

@@ -163,9 +163,10 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                     s.fps,
                     100.0 * s.success_rate
                 );
-                println!("sources:");
+                println!("sources (episodes, of them with an instruction):");
                 for (k, v) in &s.sources {
-                    println!("  {k:<10} {v}");
+                    let a = s.annotated.get(k).copied().unwrap_or(0);
+                    println!("  {k:<10} {v:>6} {a:>6}");
                 }
                 println!("tasks ({}):", s.tasks.len());
                 for (k, v) in &s.tasks {

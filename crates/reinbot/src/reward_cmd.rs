@@ -66,7 +66,7 @@ fn load_png(path: &Path) -> Result<reinbot_core::Image> {
         .map_err(|e| anyhow::anyhow!("{}: not a readable PNG: {e}", path.display()))
 }
 
-fn load_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
+pub fn load_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
     match path {
         None => Ok(RewardConfig::default()),
         Some(p) => {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use reinbot_core::{Preset, RewardComponent, RewardMode, Stage, Variant};
+use reinbot_core::{Preset, RewardComponent, RewardMode, RtgScale, Stage, Variant};
 use reinbot_train::{TrainConfig, TrainOptions, train};
 
 #[derive(Args)]
@@ -39,9 +39,12 @@ pub struct TrainArgs {
     /// Expectile m of the RTG loss.
     #[arg(long)]
     expectile: Option<f64>,
-    /// λ, the weight of the RTG loss.
+    /// λ, the weight of the RTG loss (L_RTG is on the raw return scale whatever --rtg-scale).
     #[arg(long)]
     rtg_weight: Option<f64>,
+    /// What the RTG head's targets are divided by [default: dataset_max].
+    #[arg(long, value_enum)]
+    rtg_scale: Option<RtgScale>,
     /// Seed of every random choice (init, order, augmentation, noise).
     #[arg(long)]
     seed: Option<u64>,
@@ -123,6 +126,9 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     }
     if let Some(l) = args.rtg_weight {
         cfg.model.loss.rtg = l;
+    }
+    if let Some(s) = args.rtg_scale {
+        cfg.data.rtg_scale = s;
     }
     if let Some(s) = args.seed {
         cfg.seed = s;
