@@ -208,6 +208,20 @@ impl Default for RtgScale {
 }
 
 vocabulary! {
+    /// What the action decoder is conditioned on besides the [ACTION] token.
+    "RTG conditioning", pub enum RtgConditioning {
+        Hidden = "hidden": "the RTG decoder's hidden layer (the paper)",
+        Value = "value": "also an embedding of the return-to-go: the true one in training, the predicted one when acting (ours)",
+    }
+}
+
+impl Default for RtgConditioning {
+    fn default() -> Self {
+        RtgConditioning::Hidden
+    }
+}
+
+vocabulary! {
     /// What is trained.
     "variant", pub enum Variant {
         Reinbot = "reinbot": "RTG branch, expectile regression, its hidden layer conditioning the actions",

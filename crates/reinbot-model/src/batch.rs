@@ -113,7 +113,7 @@ impl ReinboT {
     /// Forward pass and loss of a training batch.
     pub fn loss(&self, batch: &TrainBatch) -> Result<(Losses, TrainOutput), ModelError> {
         let obs = self.observations(batch);
-        let out = self.forward(&obs, &batch.chunks())?;
+        let out = self.forward(&obs, &batch.chunks(), batch.targets.rtg.as_ref())?;
         let cfg = self.config();
         Ok((reinbot_loss(cfg, &cfg.loss, &out, &batch.targets), out))
     }

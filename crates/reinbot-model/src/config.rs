@@ -1,7 +1,7 @@
 //! Model configuration. Every size and loss weight is a field, so a TOML file can override any
 //! of them; the named presets (`tiny`, `small`, `paper`) are in [`crate::presets`].
 
-pub use reinbot_core::Preset;
+pub use reinbot_core::{Preset, RtgConditioning};
 use serde::{Deserialize, Serialize};
 
 use crate::ModelError;
@@ -102,6 +102,14 @@ pub struct RtgConfig {
     pub heads: usize,
     /// Length of the RTG vector (1 for a scalar return, 5 for total + four components).
     pub dim: usize,
+    /// What conditions the action decoder: ĝ_hidden alone (the paper), or also the return
+    /// itself (**ours**).
+    #[serde(default)]
+    pub conditioning: RtgConditioning,
+    /// With `value` conditioning: the probability that a training window's return is
+    /// zeroed before it is embedded (**ours**; 0 keeps it always).
+    #[serde(default)]
+    pub value_dropout: f64,
 }
 
 /// The CVAE action decoder P_ω (ACT / GR-MG).

@@ -23,6 +23,7 @@ use crate::proprio::StateEncoder;
 use crate::rtg_decoder::{RtgDecoder, RtgPrediction};
 use crate::text::{LanguageInput, TextEncoder};
 use crate::vision::{VisionEncoder, normal_param};
+use reinbot_core::RtgConditioning;
 
 /// One batch of observation windows. The newest step is the last; steps before an episode's
 /// start are padding (`valid` false).
@@ -60,7 +61,8 @@ pub struct Act {
     pub arm: Tensor<3>,
     /// [b, k] probability that the gripper should be open.
     pub gripper_open: Tensor<2>,
-    /// [b, rtg dim]: the predicted return-to-go (for analysis; nothing feeds it back).
+    /// [b, rtg dim]: the predicted return-to-go (what `value` conditioning fed the action
+    /// decoder; otherwise for analysis only).
     pub rtg: Option<Tensor<2>>,
 }
 
@@ -76,6 +78,8 @@ pub struct ReinboT {
     image_queries: Option<Param<Tensor<4>>>,
     pub backbone: Backbone,
     pub rtg_decoder: Option<RtgDecoder>,
+    /// `value` conditioning: the return-to-go vector → a token the action decoder reads.
+    pub rtg_value: Option<Linear>,
     pub action_decoder: ActionDecoder,
     pub image_decoder: Option<ImageDecoder>,
     #[module(skip)]
@@ -88,6 +92,11 @@ impl ModelConfig {
         self.validate()?;
         let h = self.backbone.hidden;
         let rtg_width = self.rtg.as_ref().map_or(0, |r| r.width);
+        let value = self
+            .rtg
+            .as_ref()
+            .filter(|r| r.conditioning == RtgConditioning::Value);
+        let value_width = value.map_or(0, |r| r.width);
         Ok(ReinboT {
             text: TextEncoder::new(&self.text, h, device),
             state: StateEncoder::new(self.embodiment.state_arm_dim, h, device),
@@ -107,9 +116,10 @@ impl ModelConfig {
                 .map(|d| normal_param([1, 1, d.queries * self.cameras.len(), h], 0.02, device)),
             backbone: self.backbone.init(device),
             rtg_decoder: self.rtg.as_ref().map(|r| RtgDecoder::new(r, h, device)),
+            rtg_value: value.map(|r| LinearConfig::new(r.dim, r.width).init(device)),
             action_decoder: ActionDecoder::new(
                 &self.cvae,
-                h + rtg_width,
+                h + rtg_width + value_width,
                 self.embodiment.action_arm_dim,
                 self.embodiment.chunk,
                 device,
@@ -206,16 +216,26 @@ impl ReinboT {
             .reshape([b, t, h])
     }
 
-    /// The [ACTION] outputs joined with ĝ_hidden: the action decoder's condition.
-    fn condition(action: Tensor<3>, rtg: Option<&RtgPrediction>) -> Tensor<3> {
-        match rtg {
-            Some(r) => Tensor::cat(vec![action, r.hidden.clone()], 2),
-            None => action,
+    /// The action decoder's condition at every step: the [ACTION] outputs joined with
+    /// ĝ_hidden and, with `value` conditioning, an embedding of `value` [b, t, rtg dim].
+    fn condition(
+        &self,
+        action: Tensor<3>,
+        rtg: Option<&RtgPrediction>,
+        value: Option<Tensor<3>>,
+    ) -> Tensor<3> {
+        let mut parts = vec![action];
+        if let Some(r) = rtg {
+            parts.push(r.hidden.clone());
         }
+        if let (Some(embed), Some(v)) = (&self.rtg_value, value) {
+            parts.push(embed.forward(v));
+        }
+        Tensor::cat(parts, 2)
     }
 
     /// The part training and acting share: tokens as `layout` lays them out, the backbone, the
-    /// RTG decoder on [RTG], and the action decoder's condition at every step.
+    /// RTG decoder on [RTG], and the [ACTION] outputs at every step.
     fn backbone_and_rtg(
         &self,
         obs: &Observations,
@@ -227,19 +247,45 @@ impl ReinboT {
             .rtg_decoder
             .as_ref()
             .map(|d| d.forward(Self::slot(&out, layout, Slot::RtgQuery), obs.valid.clone()));
-        let condition = Self::condition(Self::slot(&out, layout, Slot::ActionQuery), rtg.as_ref());
-        Ok((out, rtg, condition))
+        let action = Self::slot(&out, layout, Slot::ActionQuery);
+        Ok((out, rtg, action))
+    }
+
+    /// `value` conditioning in training: the true return-to-go of each step (normalised as
+    /// the RTG target is), zeroed for a window with probability `value_dropout`.
+    fn training_value(&self, rtg_target: Option<&Tensor<3>>) -> Option<Tensor<3>> {
+        let cfg = self.config.rtg.as_ref()?;
+        let target = rtg_target.filter(|_| self.rtg_value.is_some())?.clone();
+        if cfg.value_dropout <= 0.0 {
+            return Some(target);
+        }
+        let [b, t, d] = target.dims();
+        let keep = Tensor::<3>::random(
+            [b, 1, 1],
+            burn::tensor::Distribution::Bernoulli(1.0 - cfg.value_dropout),
+            &target.device(),
+        );
+        Some(target * keep.expand([b, t, d]))
     }
 
     /// The training forward pass: every head at every step. `chunks` are the true action chunks
-    /// for all steps, flattened `[b·t, k, …]`, read by the CVAE encoder.
+    /// for all steps, flattened `[b·t, k, …]`, read by the CVAE encoder; `rtg_target` [b, t,
+    /// rtg dim] is the true return-to-go that `value` conditioning feeds the action decoder
+    /// (`None`: the predicted one).
     pub fn forward(
         &self,
         obs: &Observations,
         chunks: &ActionChunk,
+        rtg_target: Option<&Tensor<3>>,
     ) -> Result<TrainOutput, ModelError> {
         let layout = self.config.layout();
-        let (out, rtg, condition) = self.backbone_and_rtg(obs, &layout)?;
+        let (out, rtg, action) = self.backbone_and_rtg(obs, &layout)?;
+        let value = match rtg_target {
+            Some(_) => self.training_value(rtg_target),
+            // Without a target, `value` conditioning reads the prediction, as when acting.
+            None => rtg.as_ref().map(|r| r.rtg.clone().detach()),
+        };
+        let condition = self.condition(action, rtg.as_ref(), value);
         let [b, t, _, h] = out.dims();
         let width = condition.dims()[2];
         let actions = self
@@ -268,17 +314,31 @@ impl ReinboT {
     }
 
     /// Alg. 1: one forward pass for the newest step of each window, without [IMAGE] queries,
-    /// without the CVAE encoder (z = 0) and without any return as input.
+    /// without the CVAE encoder (z = 0) and without any return given: `value` conditioning
+    /// reads the network's own predicted return-to-go.
     pub fn act(&self, obs: &Observations) -> Result<Act, ModelError> {
+        self.act_with_return(obs, None)
+    }
+
+    /// [`ReinboT::act`] with the return that `value` conditioning reads given ([b, t, rtg
+    /// dim], normalised as the RTG target) instead of predicted: for analysis and for
+    /// steering a policy towards a chosen return. `None` is `act`.
+    pub fn act_with_return(
+        &self,
+        obs: &Observations,
+        rtg: Option<Tensor<3>>,
+    ) -> Result<Act, ModelError> {
         let layout = self.config.layout().without_image_queries();
-        let (out, rtg, condition) = self.backbone_and_rtg(obs, &layout)?;
+        let (out, predicted, action) = self.backbone_and_rtg(obs, &layout)?;
+        let value = rtg.or_else(|| predicted.as_ref().map(|r| r.rtg.clone().detach()));
+        let condition = self.condition(action, predicted.as_ref(), value);
         let [b, t, _, _] = out.dims();
         let width = condition.dims()[2];
         let newest = condition
             .slice([0..b, t - 1..t, 0..width])
             .reshape([b, width]);
         let actions = self.action_decoder.forward(newest, None);
-        let rtg = rtg.map(|r| {
+        let rtg = predicted.map(|r| {
             let d = r.rtg.dims()[2];
             r.rtg.slice([0..b, t - 1..t, 0..d]).reshape([b, d])
         });

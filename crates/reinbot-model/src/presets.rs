@@ -86,6 +86,8 @@ fn small() -> PresetSpec {
                 layers: 2,
                 heads: 4,
                 dim: reinbot_core::RewardMode::DenseFull.rtg_dim(),
+                conditioning: reinbot_core::RtgConditioning::Hidden,
+                value_dropout: 0.0,
             }),
             cvae: CvaeConfig {
                 latent: 16,

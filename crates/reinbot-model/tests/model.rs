@@ -106,7 +106,7 @@ fn acting_on_a_window_matches_the_training_pass_at_its_newest_step() {
     let act = net.act(&obs).unwrap();
     let (t, b) = (cfg.backbone.history, 2);
     let full = {
-        let out = net.forward(&obs, &batch.chunks()).unwrap();
+        let out = net.forward(&obs, &batch.chunks(), None).unwrap();
         out.rtg.unwrap().rtg
     };
     let d = full.dims()[2];
@@ -280,7 +280,7 @@ fn a_chunk_past_the_episode_end_is_not_read_by_the_style_encoder() {
     let batch = synthetic_batch(&cfg, 2, 0, &device);
     let obs = net.observations(&batch);
     let chunks = batch.chunks();
-    let out = net.forward(&obs, &chunks).unwrap();
+    let out = net.forward(&obs, &chunks, None).unwrap();
     // Garbage in absent entries leaves the posterior unchanged.
     let [n, k, a] = chunks.arm.dims();
     let absent = chunks.present.clone().bool_not().float().reshape([n, k, 1]);
@@ -290,7 +290,7 @@ fn a_chunk_past_the_episode_end_is_not_read_by_the_style_encoder() {
         ..chunks.clone()
     };
     assert!(chunks.noise.is_some());
-    let out2 = net.forward(&obs, &garbled).unwrap();
+    let out2 = net.forward(&obs, &garbled, None).unwrap();
     let (mu1, _) = out.actions.posterior.unwrap();
     let (mu2, _) = out2.actions.posterior.unwrap();
     let d = (mu1 - mu2).abs().max().into_scalar::<f32>();
@@ -319,5 +319,53 @@ fn the_rtg_loss_is_reported_on_the_raw_return_scale() {
     let lambda = cfg.loss.rtg as f32;
     assert!((value(&scaled, "rtg_weighted") - lambda * r4).abs() < 1e-6 * r4);
     let added = value(&scaled, "total") - value(&unscaled, "total");
-    assert!((added - lambda * (r4 - r1)).abs() < 1e-3 * added.abs().max(1.0), "{added}");
+    assert!(
+        (added - lambda * (r4 - r1)).abs() < 1e-3 * added.abs().max(1.0),
+        "{added}"
+    );
+}
+
+#[test]
+fn value_conditioning_reads_the_true_return_in_training_and_the_predicted_one_when_acting() {
+    let value = |mut cfg: ModelConfig| {
+        cfg.rtg.as_mut().unwrap().conditioning = reinbot_model::config::RtgConditioning::Value;
+        cfg
+    };
+    let arm_of = |a: &reinbot_model::Act| a.arm.clone();
+    let max_diff = |a: Tensor<3>, b: Tensor<3>| (a - b).abs().max().into_scalar::<f32>();
+    let device = Device::flex();
+    for (cfg, reads_value) in [(tiny(), false), (value(tiny()), true)] {
+        device.seed(5);
+        let net = cfg.init(&device).unwrap();
+        assert_eq!(net.rtg_value.is_some(), reads_value);
+        let batch = synthetic_batch(&cfg, 2, 1, &device);
+        let obs = net.observations(&batch);
+        // Training: the decoder reads the true return (`value`) or ignores it (`hidden`).
+        let target = batch.targets.rtg.clone().unwrap();
+        let a = net.forward(&obs, &batch.chunks(), Some(&target)).unwrap();
+        let b = net
+            .forward(&obs, &batch.chunks(), Some(&(target.clone() * 3.0 + 1.0)))
+            .unwrap();
+        let moved = max_diff(a.actions.arm, b.actions.arm);
+        assert_eq!(
+            moved > 1e-6,
+            reads_value,
+            "training actions moved by {moved}"
+        );
+        // Acting: no return is given; `act` is the decoder on the predicted return.
+        let acted = net.act(&obs).unwrap();
+        let predicted = net
+            .forward(&obs, &batch.chunks(), None)
+            .unwrap()
+            .rtg
+            .unwrap()
+            .rtg;
+        let given = net.act_with_return(&obs, Some(predicted.clone())).unwrap();
+        assert!(max_diff(arm_of(&acted), arm_of(&given)) < 1e-5);
+        let steered = net
+            .act_with_return(&obs, Some(predicted * 0.0 + 2.0))
+            .unwrap();
+        let moved = max_diff(arm_of(&acted), arm_of(&steered));
+        assert_eq!(moved > 1e-6, reads_value, "acting actions moved by {moved}");
+    }
 }

@@ -1,6 +1,6 @@
 //! The rows of the studies: which variant, return and ablation each trains.
 
-use reinbot_core::{RewardComponent, RewardMode, Variant};
+use reinbot_core::{RewardComponent, RewardMode, RtgConditioning, Variant};
 
 /// One row of a study.
 #[derive(Debug, Clone, PartialEq)]
@@ -14,6 +14,8 @@ pub struct Row {
     pub annotated_only: bool,
     /// The RTG loss's expectile m (the preset's, 0.9, when `None`).
     pub expectile: Option<f64>,
+    /// What conditions the action decoder (the paper's `hidden` by default).
+    pub conditioning: RtgConditioning,
 }
 
 impl Row {
@@ -26,6 +28,7 @@ impl Row {
             without: None,
             annotated_only: false,
             expectile: None,
+            conditioning: RtgConditioning::Hidden,
         }
     }
 }
@@ -58,6 +61,10 @@ pub fn table1_rows() -> Vec<Row> {
         Row::new("ReinboT (sub-goal sparse)", Variant::Reinbot, SubgoalSparse),
         Row::new("ReinboT (dense, single)", Variant::Reinbot, DenseSingle),
         Row::new("ReinboT (dense, full)", Variant::Reinbot, DenseFull),
+        Row {
+            conditioning: RtgConditioning::Value,
+            ..Row::new("ReinboT (dense, full, value)", Variant::Reinbot, DenseFull)
+        },
     ]
 }
 
@@ -126,7 +133,14 @@ mod tests {
         let rows = table1_rows();
         let picked = select(rows.clone(), &["gr-1 (all".into(), "FULL".into()]).unwrap();
         let names: Vec<&str> = picked.iter().map(|r| r.name.as_str()).collect();
-        assert_eq!(names, ["GR-1 (all data)", "ReinboT (dense, full)"]);
+        assert_eq!(
+            names,
+            [
+                "GR-1 (all data)",
+                "ReinboT (dense, full)",
+                "ReinboT (dense, full, value)"
+            ]
+        );
         let table2: Vec<String> = table2_rows().into_iter().map(|r| r.name).collect();
         assert_eq!(
             table2,

@@ -27,6 +27,9 @@ fn stage_config(
     if let Some(m) = row.expectile {
         t.model.loss.expectile = m;
     }
+    if let Some(r) = t.model.rtg.as_mut() {
+        r.conditioning = row.conditioning;
+    }
     t.stage = stage;
     t.seed = cfg.seed;
     t.optim.batch = cfg.batch;

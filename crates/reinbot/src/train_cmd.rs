@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use reinbot_core::{Preset, RewardComponent, RewardMode, RtgScale, Stage, Variant};
+use reinbot_core::{
+    Preset, RewardComponent, RewardMode, RtgConditioning, RtgScale, Stage, Variant,
+};
 use reinbot_train::{TrainConfig, TrainOptions, train};
 
 #[derive(Args)]
@@ -45,6 +47,12 @@ pub struct TrainArgs {
     /// What the RTG head's targets are divided by [default: dataset_max].
     #[arg(long, value_enum)]
     rtg_scale: Option<RtgScale>,
+    /// What conditions the action decoder besides [ACTION] [default: hidden].
+    #[arg(long, value_enum)]
+    rtg_conditioning: Option<RtgConditioning>,
+    /// With value conditioning: probability of zeroing a training window's return.
+    #[arg(long)]
+    value_dropout: Option<f64>,
     /// Seed of every random choice (init, order, augmentation, noise).
     #[arg(long)]
     seed: Option<u64>,
@@ -129,6 +137,14 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     }
     if let Some(s) = args.rtg_scale {
         cfg.data.rtg_scale = s;
+    }
+    if let Some(r) = cfg.model.rtg.as_mut() {
+        if let Some(c) = args.rtg_conditioning {
+            r.conditioning = c;
+        }
+        if let Some(p) = args.value_dropout {
+            r.value_dropout = p;
+        }
     }
     if let Some(s) = args.seed {
         cfg.seed = s;
