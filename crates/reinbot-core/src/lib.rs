@@ -18,7 +18,7 @@ pub use image::Image;
 pub use processor::Processor;
 pub use vocab::{
     CameraRole, ChunkExecution, PerComponent, Preset, RewardComponent, RewardMode, RtgConditioning,
-    RtgScale, Source, Stage, Suite, UnknownName, Variant,
+    RtgScale, RwrWeighting, Source, Stage, Suite, UnknownName, Variant,
 };
 
 /// Errors from writing images.

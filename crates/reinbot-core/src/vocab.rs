@@ -222,6 +222,20 @@ impl Default for RtgConditioning {
 }
 
 vocabulary! {
+    /// How RWR turns a step's discounted return into the weight of its action loss.
+    "RWR weighting", pub enum RwrWeighting {
+        Return = "return": "the discounted return itself, as the paper's appendix writes it (clipped at 0, batch mean 1)",
+        Exponential = "exponential": "exp of the batch-standardised return (batch mean 1)",
+    }
+}
+
+impl Default for RwrWeighting {
+    fn default() -> Self {
+        RwrWeighting::Return
+    }
+}
+
+vocabulary! {
     /// What is trained.
     "variant", pub enum Variant {
         Reinbot = "reinbot": "RTG branch, expectile regression, its hidden layer conditioning the actions",

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use reinbot_core::vocab::{
-    CameraRole, PerComponent, Preset, RewardComponent, RewardMode, RtgScale,
+    CameraRole, PerComponent, Preset, RewardComponent, RewardMode, RtgScale, RwrWeighting,
 };
 pub use reinbot_core::{Stage, Variant};
 use reinbot_model::{ModelConfig, PresetSpec};
@@ -71,6 +71,9 @@ pub struct TrainConfig {
     pub components: PerComponent<bool>,
     /// RWR's discount γ.
     pub rwr_gamma: f64,
+    /// How RWR weighs the action loss by the discounted return.
+    #[serde(default)]
+    pub rwr_weighting: RwrWeighting,
     pub model: ModelConfig,
     pub data: DataConfig,
     pub optim: OptimConfig,
@@ -102,6 +105,7 @@ impl TrainConfig {
             reward_mode: RewardMode::DenseFull,
             components: [true; RewardComponent::COUNT],
             rwr_gamma: 0.9,
+            rwr_weighting: RwrWeighting::Return,
             data: DataConfig {
                 dataset: dataset.to_path_buf(),
                 val_fraction: 0.05,

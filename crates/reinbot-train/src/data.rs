@@ -9,6 +9,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use reinbot_core::processor::{Processor, image_chw};
 use reinbot_data::episode::{ACTION, STATE};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::window::{Window, WindowLoader, WindowSpec};
@@ -20,7 +21,6 @@ use crate::TrainError;
 use crate::config::{Stage, TrainConfig, Variant};
 use crate::processor::processor_from_dataset;
 use crate::targets::{discounted_returns, episode_rewards, episode_rtg, rwr_weights};
-use reinbot_core::processor::{Processor, image_chw};
 
 /// A seeded ChaCha stream for (seed, purpose, index): the same numbers on every run and
 /// platform, and independent of how many were drawn before (so resuming is exact).
@@ -389,7 +389,10 @@ impl TrainData {
             _ => None,
         };
         let action_weight = match self.cfg.variant {
-            Variant::Rwr => Some(f2(rwr_weights(&cat(&|s| &s.returns), &valid), [b, t])),
+            Variant::Rwr => Some(f2(
+                rwr_weights(&cat(&|s| &s.returns), &valid, self.cfg.rwr_weighting),
+                [b, t],
+            )),
             _ => None,
         };
         let mut noise_rng = stream(self.cfg.seed, NOISE, step_seed);

@@ -1,7 +1,7 @@
 //! What the RTG head and RWR learn from: the return-to-go of the chosen reward mode (with the
 //! ablated components removed), and RWR's discounted returns and batch-normalised weights.
 
-use reinbot_core::vocab::{PerComponent, RewardComponent, RewardMode};
+use reinbot_core::vocab::{PerComponent, RewardComponent, RewardMode, RwrWeighting};
 use reinbot_data::episode::Episode;
 
 use crate::TrainError;
@@ -66,10 +66,37 @@ pub fn discounted_returns(rewards: &[f32], gamma: f64) -> Vec<f32> {
     out
 }
 
-/// RWR weights over the batch: exp of the standardised return, normalised to mean 1 over the
-/// valid entries (0 elsewhere). Higher return, larger weight; the scale does not depend on the
-/// reward's units.
-pub fn rwr_weights(returns: &[f32], valid: &[f32]) -> Vec<f32> {
+/// RWR weights over the batch, normalised to mean 1 over the valid entries (0 elsewhere):
+/// the discounted return itself (clipped at 0), or exp of its batch-standardised value.
+pub fn rwr_weights(returns: &[f32], valid: &[f32], weighting: RwrWeighting) -> Vec<f32> {
+    match weighting {
+        RwrWeighting::Return => return_weights(returns, valid),
+        RwrWeighting::Exponential => exponential_weights(returns, valid),
+    }
+}
+
+/// The paper's appendix: the action loss weighted by G_t itself. A batch whose returns are
+/// all 0 (sparse rewards far from success) weighs every step alike.
+fn return_weights(returns: &[f32], valid: &[f32]) -> Vec<f32> {
+    let g: Vec<f64> = returns
+        .iter()
+        .zip(valid)
+        .map(|(r, v)| if *v > 0.5 { (*r as f64).max(0.0) } else { 0.0 })
+        .collect();
+    let n = valid.iter().filter(|v| **v > 0.5).count();
+    let sum: f64 = g.iter().sum();
+    if n == 0 {
+        return vec![0.0; returns.len()];
+    }
+    if sum <= 1e-12 {
+        return valid.iter().map(|v| (*v > 0.5) as u8 as f32).collect();
+    }
+    g.iter().map(|x| (x / sum * n as f64) as f32).collect()
+}
+
+/// Exp of the batch-standardised return: higher return, larger weight, whatever the reward's
+/// units.
+fn exponential_weights(returns: &[f32], valid: &[f32]) -> Vec<f32> {
     let idx: Vec<usize> = (0..returns.len()).filter(|&i| valid[i] > 0.5).collect();
     if idx.is_empty() {
         return vec![0.0; returns.len()];
@@ -113,7 +140,7 @@ mod tests {
     fn rwr_weights_follow_the_returns_and_average_one() {
         let returns = [3.0, 1.0, 2.0, 100.0];
         let valid = [1.0, 1.0, 1.0, 0.0];
-        let w = rwr_weights(&returns, &valid);
+        let w = rwr_weights(&returns, &valid, RwrWeighting::Exponential);
         assert!(w[0] > w[2] && w[2] > w[1], "{w:?}");
         assert_eq!(w[3], 0.0);
         let mean = (w[0] + w[1] + w[2]) / 3.0;
@@ -123,6 +150,25 @@ mod tests {
         let ratio = (w[0] / w[1]) as f64;
         assert!((ratio - (2.0 / std).exp()).abs() < 1e-3, "{ratio}");
         // Equal returns give equal weights.
-        assert_eq!(rwr_weights(&[5.0, 5.0], &[1.0, 1.0]), vec![1.0, 1.0]);
+        assert_eq!(
+            rwr_weights(&[5.0, 5.0], &[1.0, 1.0], RwrWeighting::Exponential),
+            vec![1.0, 1.0]
+        );
+    }
+
+    #[test]
+    fn return_weights_are_proportional_to_the_return_and_average_one() {
+        let w = rwr_weights(
+            &[3.0, 1.0, -2.0, 100.0],
+            &[1.0, 1.0, 1.0, 0.0],
+            RwrWeighting::Return,
+        );
+        // G = 3, 1, 0 (clipped) over 3 valid entries: weights 3·3/4, 1·3/4, 0; padding 0.
+        assert_eq!(w, vec![2.25, 0.75, 0.0, 0.0]);
+        // All-zero returns (sparse, far from success) weigh the valid steps alike.
+        assert_eq!(
+            rwr_weights(&[0.0, 0.0, 0.0], &[1.0, 1.0, 0.0], RwrWeighting::Return),
+            vec![1.0, 1.0, 0.0]
+        );
     }
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use reinbot_core::{
-    Preset, RewardComponent, RewardMode, RtgConditioning, RtgScale, Stage, Variant,
+    Preset, RewardComponent, RewardMode, RtgConditioning, RtgScale, RwrWeighting, Stage, Variant,
 };
 use reinbot_train::{TrainConfig, TrainOptions, train};
 
@@ -53,6 +53,9 @@ pub struct TrainArgs {
     /// With value conditioning: probability of zeroing a training window's return.
     #[arg(long)]
     value_dropout: Option<f64>,
+    /// How RWR weighs the action loss by the discounted return [default: return].
+    #[arg(long, value_enum)]
+    rwr_weighting: Option<RwrWeighting>,
     /// Seed of every random choice (init, order, augmentation, noise).
     #[arg(long)]
     seed: Option<u64>,
@@ -137,6 +140,9 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     }
     if let Some(s) = args.rtg_scale {
         cfg.data.rtg_scale = s;
+    }
+    if let Some(w) = args.rwr_weighting {
+        cfg.rwr_weighting = w;
     }
     if let Some(r) = cfg.model.rtg.as_mut() {
         if let Some(c) = args.rtg_conditioning {
