@@ -9,6 +9,7 @@
 
 mod dataset;
 mod figures;
+pub mod returns;
 pub mod rows;
 pub mod subgoals;
 mod train;

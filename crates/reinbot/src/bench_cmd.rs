@@ -39,6 +39,28 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Does the return rank behaviour? Per task, the Spearman correlation between known quality
+    /// (clean expert > noise 0.05 > 0.1 > 0.15 > failed) and the return-to-go at the first
+    /// step and at the first recorded sub-goal.
+    Returns {
+        /// Tasks (comma-separated) [default: the articulated-object tasks].
+        #[arg(long, value_delimiter = ',')]
+        tasks: Vec<String>,
+        /// Episodes per task and quality level.
+        #[arg(long, default_value_t = 4)]
+        per_task: usize,
+        #[arg(long, value_enum, default_value_t = reinbot_core::RewardMode::DenseFull)]
+        reward_mode: reinbot_core::RewardMode,
+        /// Reward config (TOML) [default: the defaults].
+        #[arg(long)]
+        config: Option<std::path::PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value = "runs/bench-returns")]
+        scratch: std::path::PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Training samples/s through the data pipeline per preset: trainable ViT, frozen ViT
     /// without and with the per-frame feature cache.
     Train {
@@ -160,6 +182,51 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&all)?);
+            }
+            Ok(())
+        }
+        BenchCommand::Returns {
+            tasks,
+            per_task,
+            reward_mode,
+            config,
+            seed,
+            scratch,
+            json,
+        } => {
+            let tasks = if tasks.is_empty() {
+                reinbot_sim::tasks::ARTICULATED.map(String::from).to_vec()
+            } else {
+                tasks
+            };
+            let rewards = crate::reward_cmd::load_config(&config)?;
+            let table = reinbot_study::returns::rank_returns(
+                &tasks,
+                per_task,
+                seed,
+                &rewards,
+                reward_mode,
+                &scratch.join("data"),
+            )?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&table)?);
+                return Ok(());
+            }
+            println!(
+                "{:<22} {:>4} {:>6} {:>8} {:>9}  mean RTG at t=0: expert / 0.05 / 0.1 / 0.15 / failed",
+                "task", "eps", "failed", "ρ start", "ρ subgoal"
+            );
+            for r in &table {
+                let means: Vec<String> = r.mean_start.iter().map(|m| format!("{m:.1}")).collect();
+                println!(
+                    "{:<22} {:>4} {:>6} {:>8.2} {:>9.2}  {}",
+                    r.task,
+                    r.episodes,
+                    r.failed,
+                    r.spearman_start,
+                    r.spearman_progress,
+                    means.join(" / ")
+                );
             }
             Ok(())
         }

@@ -1,0 +1,176 @@
+//! Does the return rank behaviour? Episodes of known quality (clean expert > action noise
+//! 0.05 > 0.1 > 0.15 > failed) are collected per task and rewarded; per task, the Spearman
+//! correlation between quality and the return-to-go at the first step, and at the episode's
+//! first recorded sub-goal (matched task progress).
+
+use std::path::Path;
+
+use reinbot_core::{RewardMode, Source};
+use reinbot_data::collect::{Recipe, collect};
+use reinbot_data::lerobot::LeRobotDataset;
+use reinbot_reward::dataset::reward_dataset;
+use reinbot_reward::reward::RewardConfig;
+use serde::Serialize;
+
+use crate::StudyError;
+
+/// The noise levels ranked below the clean expert, best first.
+pub const NOISE_LEVELS: [f32; 3] = [0.05, 0.1, 0.15];
+/// Rollouts at this noise supply the failures (its successes are left out).
+pub const FAILURE_NOISE: f32 = 0.5;
+
+/// One task's ranking.
+#[derive(Debug, Clone, Serialize)]
+pub struct TaskRanking {
+    pub task: String,
+    pub episodes: usize,
+    pub failed: usize,
+    /// Spearman ρ of (quality, RTG at t = 0).
+    pub spearman_start: f64,
+    /// Spearman ρ of (quality, RTG at the first recorded sub-goal).
+    pub spearman_progress: f64,
+    /// Mean RTG at t = 0 per quality level, best first (expert, 0.05, 0.1, 0.15, failed).
+    pub mean_start: Vec<f64>,
+}
+
+/// Average ranks (ties share the mean of their ranks).
+fn ranks(v: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..v.len()).collect();
+    order.sort_by(|a, b| v[*a].total_cmp(&v[*b]));
+    let mut out = vec![0.0; v.len()];
+    let mut i = 0;
+    while i < order.len() {
+        let mut j = i;
+        while j + 1 < order.len() && v[order[j + 1]] == v[order[i]] {
+            j += 1;
+        }
+        let r = (i + j) as f64 / 2.0;
+        for k in i..=j {
+            out[order[k]] = r;
+        }
+        i = j + 1;
+    }
+    out
+}
+
+/// Spearman's ρ: the Pearson correlation of the ranks (0 when either side is constant).
+pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
+    let (rx, ry) = (ranks(x), ranks(y));
+    let n = rx.len() as f64;
+    let (mx, my) = (rx.iter().sum::<f64>() / n, ry.iter().sum::<f64>() / n);
+    let cov: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let vx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
+    let vy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
+    if vx <= 0.0 || vy <= 0.0 {
+        return 0.0;
+    }
+    cov / (vx * vy).sqrt()
+}
+
+/// Quality level of an episode: 4 clean expert … 1 noise 0.15, 0 failed; `None` for what the
+/// order leaves out (play, successes at the failure noise).
+fn quality(source: Source, noise: f32, success: bool) -> Option<usize> {
+    if !success {
+        return Some(0);
+    }
+    match source {
+        Source::Expert => Some(4),
+        Source::Noisy => NOISE_LEVELS
+            .iter()
+            .position(|l| (l - noise).abs() < 1e-6)
+            .map(|i| 3 - i),
+        _ => None,
+    }
+}
+
+/// Collects `per_task` episodes per task and quality level into `dir`, rewards them with
+/// `rewards`, and ranks each task's episodes under `mode`'s return.
+pub fn rank_returns(
+    tasks: &[String],
+    per_task: usize,
+    seed: u64,
+    rewards: &RewardConfig,
+    mode: RewardMode,
+    dir: &Path,
+) -> Result<Vec<TaskRanking>, StudyError> {
+    let mut recipe = Recipe::load("tiny")?;
+    recipe.seed = seed;
+    recipe.tasks = tasks.to_vec();
+    recipe.expert_per_task = per_task;
+    recipe.noisy_per_task = per_task;
+    recipe.noise_levels = NOISE_LEVELS
+        .iter()
+        .copied()
+        .chain([FAILURE_NOISE])
+        .collect();
+    recipe.play_chains = 0;
+    recipe.sloppiness = 0.3;
+    recipe.sim.static_camera = [32, 32];
+    recipe.sim.gripper_camera = [16, 16];
+    collect(&recipe, dir, 0, true, &|_, _| {})?;
+    reward_dataset(dir, rewards, true, 0, &|_, _| {})?;
+    let ds = LeRobotDataset::open(dir)?;
+    let mut out = Vec::new();
+    for task in tasks {
+        let (mut q, mut start, mut progress) = (Vec::new(), Vec::new(), Vec::new());
+        for e in 0..ds.num_episodes() {
+            let meta = ds.episode_meta(e);
+            if &meta.sim_task != task {
+                continue;
+            }
+            let Some(level) = quality(meta.source, meta.noise, meta.success) else {
+                continue;
+            };
+            let ep = ds.read_episode(e)?;
+            let Some((d, g)) = ep.f32(mode.rtg_column()) else {
+                continue;
+            };
+            let at = meta
+                .subgoals
+                .first()
+                .map_or(0, |s| *s as usize)
+                .min(ep.len() - 1);
+            q.push(level as f64);
+            start.push(g[0] as f64);
+            progress.push(g[at * d] as f64);
+        }
+        let mean_start = (0..5)
+            .rev()
+            .map(|l| {
+                let v: Vec<f64> = q
+                    .iter()
+                    .zip(&start)
+                    .filter(|(x, _)| **x as usize == l)
+                    .map(|(_, g)| *g)
+                    .collect();
+                if v.is_empty() {
+                    f64::NAN
+                } else {
+                    v.iter().sum::<f64>() / v.len() as f64
+                }
+            })
+            .collect();
+        out.push(TaskRanking {
+            task: task.clone(),
+            episodes: q.len(),
+            failed: q.iter().filter(|x| **x == 0.0).count(),
+            spearman_start: spearman(&q, &start),
+            spearman_progress: spearman(&q, &progress),
+            mean_start,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spearman_handles_ties_and_order() {
+        assert!((spearman(&[1.0, 2.0, 3.0], &[10.0, 20.0, 30.0]) - 1.0).abs() < 1e-12);
+        assert!((spearman(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]) + 1.0).abs() < 1e-12);
+        assert_eq!(ranks(&[5.0, 1.0, 5.0]), vec![1.5, 0.0, 1.5]);
+        assert_eq!(spearman(&[1.0, 1.0], &[1.0, 2.0]), 0.0);
+    }
+}
