@@ -276,7 +276,7 @@ impl NetworkPolicy {
         images: &[Vec<&Image>],
         states: &[&[f32]],
     ) -> Result<Vec<Vec<f32>>, ModelError> {
-        let cfg = self.net.config().clone();
+        let chunk_len = self.net.config().embodiment.chunk;
         self.observe(slots, images, states)?;
         let need: Vec<usize> = slots
             .iter()
@@ -298,11 +298,10 @@ impl NetworkPolicy {
                 ChunkExecution::Chunk => slot.queued = chunk.into_iter().collect(),
                 ChunkExecution::Ensemble => {
                     slot.chunks.push_back((slot.step, chunk));
-                    let k = cfg.embodiment.chunk;
                     while slot
                         .chunks
                         .front()
-                        .is_some_and(|(made, _)| made + k <= slot.step)
+                        .is_some_and(|(made, _)| made + chunk_len <= slot.step)
                     {
                         slot.chunks.pop_front();
                     }

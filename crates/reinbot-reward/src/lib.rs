@@ -6,5 +6,6 @@ pub mod dataset;
 pub mod metrics;
 pub mod orb;
 pub mod plot;
+pub mod rank;
 pub mod reward;
 pub mod subgoal;

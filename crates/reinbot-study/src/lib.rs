@@ -114,16 +114,6 @@ impl Default for StudyConfig {
     }
 }
 
-impl StudyConfig {
-    /// The tasks the study collects and evaluates: `tasks`, else the recipe's.
-    pub fn task_list(&self) -> Result<Vec<String>, StudyError> {
-        if !self.tasks.is_empty() {
-            return Ok(self.tasks.clone());
-        }
-        Ok(reinbot_data::collect::Recipe::load(&self.recipe)?.tasks)
-    }
-}
-
 /// What a study produced.
 #[derive(Debug, Clone)]
 pub struct StudyOutcome {
@@ -171,12 +161,16 @@ pub fn run_study(
 ) -> Result<StudyOutcome, StudyError> {
     let started = Instant::now();
     std::fs::create_dir_all(out).map_err(io_error(out))?;
-    let tasks = cfg.task_list()?;
+    // The study collects and evaluates `cfg.tasks`, else the recipe's.
     let mut recipe = reinbot_data::collect::Recipe::load(&cfg.recipe)?;
     recipe.seed = cfg.seed;
-    recipe.tasks = tasks.clone();
+    if !cfg.tasks.is_empty() {
+        recipe.tasks = cfg.tasks.clone();
+    }
+    let tasks = recipe.tasks.clone();
     let data = prepare_dataset(&recipe, &out.join("data"), cfg.force, cfg.progress)?;
     let mut results = Vec::new();
+    let mut returns = figures::DatasetReturns::new(&data);
     for row in rows {
         let dir = out.join(slug(&row.name));
         let model = train::train_row(row, cfg, &data, &dir)?;
@@ -205,11 +199,11 @@ pub fn run_study(
                 r.policy
             );
             let path = dir.join("rtg_predicted_vs_data.png");
-            figures::rtg_figure(&data, row.reward_mode, &title, &[&r], &path)?;
+            returns.figure(row.reward_mode, &title, &[&r], &path)?;
         }
         results.push((row.name.clone(), r));
     }
-    figures::dense_rows_figure(&data, rows, &results, out)?;
+    returns.dense_rows_figure(rows, &results, out)?;
     let seconds = started.elapsed().as_secs_f64();
     let only: Vec<EvalResults> = results.iter().map(|r| r.1.clone()).collect();
     let markdown = format!(

@@ -9,6 +9,7 @@ use reinbot_core::{RewardMode, Source};
 use reinbot_data::collect::{Recipe, collect};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_reward::dataset::reward_dataset;
+use reinbot_reward::rank::spearman;
 use reinbot_reward::reward::RewardConfig;
 use serde::Serialize;
 
@@ -31,40 +32,6 @@ pub struct TaskRanking {
     pub spearman_progress: f64,
     /// Mean RTG at t = 0 per quality level, best first (expert, 0.05, 0.1, 0.15, failed).
     pub mean_start: Vec<f64>,
-}
-
-/// Average ranks (ties share the mean of their ranks).
-fn ranks(v: &[f64]) -> Vec<f64> {
-    let mut order: Vec<usize> = (0..v.len()).collect();
-    order.sort_by(|a, b| v[*a].total_cmp(&v[*b]));
-    let mut out = vec![0.0; v.len()];
-    let mut i = 0;
-    while i < order.len() {
-        let mut j = i;
-        while j + 1 < order.len() && v[order[j + 1]] == v[order[i]] {
-            j += 1;
-        }
-        let r = (i + j) as f64 / 2.0;
-        for k in i..=j {
-            out[order[k]] = r;
-        }
-        i = j + 1;
-    }
-    out
-}
-
-/// Spearman's ρ: the Pearson correlation of the ranks (0 when either side is constant).
-pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
-    let (rx, ry) = (ranks(x), ranks(y));
-    let n = rx.len() as f64;
-    let (mx, my) = (rx.iter().sum::<f64>() / n, ry.iter().sum::<f64>() / n);
-    let cov: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let vx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
-    let vy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
-    if vx <= 0.0 || vy <= 0.0 {
-        return 0.0;
-    }
-    cov / (vx * vy).sqrt()
 }
 
 /// Quality level of an episode: 4 clean expert … 1 noise 0.15, 0 failed; `None` for what the
@@ -160,17 +127,4 @@ pub fn rank_returns(
         });
     }
     Ok(out)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn spearman_handles_ties_and_order() {
-        assert!((spearman(&[1.0, 2.0, 3.0], &[10.0, 20.0, 30.0]) - 1.0).abs() < 1e-12);
-        assert!((spearman(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]) + 1.0).abs() < 1e-12);
-        assert_eq!(ranks(&[5.0, 1.0, 5.0]), vec![1.5, 0.0, 1.5]);
-        assert_eq!(spearman(&[1.0, 1.0], &[1.0, 2.0]), 0.0);
-    }
 }
