@@ -17,8 +17,8 @@ pub mod vocab;
 pub use image::Image;
 pub use processor::Processor;
 pub use vocab::{
-    CameraRole, ChunkExecution, PerComponent, Preset, RewardComponent, RewardMode, RtgConditioning,
-    RtgScale, RwrWeighting, Source, Stage, Suite, UnknownName, Variant,
+    CameraRole, ChunkExecution, FailureMode, PerComponent, Preset, RewardComponent, RewardMode,
+    RtgConditioning, RtgScale, RwrWeighting, Source, Stage, Suite, UnknownName, Variant,
 };
 
 /// Errors from writing images.

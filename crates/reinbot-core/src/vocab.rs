@@ -199,11 +199,14 @@ vocabulary! {
 }
 
 impl Default for RtgScale {
-    /// Normalised targets: with Adam the head learns them (tiny preset, m = 0.5, 400 steps:
-    /// validation R² 0.38 at the paper's λ = 0.001, where raw targets stay below 0), and the
-    /// loss is still reported, and weighted, on the raw scale.
+    /// The paper's scale. Measured on `reinbot bench two-mode` (tiny, 1500 steps, seeds 0, 1, 2,
+    /// 40 episodes each): with raw targets ReinboT (dense, full, value) succeeds 1.00 / 1.00 /
+    /// 1.00 and the paper's `hidden` conditioning 0.62 / 1.00 / 1.00, where targets divided by
+    /// the dataset's largest return gave 1.00 / 1.00 / 0.30 and 0.45 / 0.50 / 1.00: a return
+    /// the decoder reads in its own units tells the modes apart. The RTG head still fits
+    /// (held-out R² 0.88 raw, 0.97 normalised).
     fn default() -> Self {
-        RtgScale::DatasetMax
+        RtgScale::Raw
     }
 }
 
@@ -285,6 +288,17 @@ vocabulary! {
         Failed = "failed": "a rollout that failed (kept with its success flag)",
         Play = "play": "long expert task chains stored without instructions",
         Imported = "imported": "brought in from another format (LeRobot, CALVIN)",
+    }
+}
+
+vocabulary! {
+    /// A scripted, systematic way to fail a task: what a weak policy does (stall, miss, go the
+    /// wrong way) and what averaged action noise is not. Recipes use it for cheap, policy-free
+    /// failures.
+    "failure mode", pub enum FailureMode {
+        Stall = "stall": "approach the object, then stop short of it and hold still",
+        Miss = "miss": "the motion from the pre-grasp on shifted by a constant offset, so the fingers miss the handle, knob, button or block",
+        Sibling = "sibling": "the sibling task's motion (the other direction); tasks without a failing sibling miss instead",
     }
 }
 

@@ -1,7 +1,7 @@
 //! `reinbot collect`: a mixed-quality dataset from the simulator, following a recipe.
 //!
 //! A recipe (TOML) lists parts: annotated expert demos, noisy rollouts at several action-noise
-//! levels (failures kept, with their success flag), and unlabeled play (expert-executed task
+//! levels (failures kept, with their success flag), scripted systematic failures, and unlabeled play (expert-executed task
 //! chains stored without instructions, cut into episodes). Episodes are generated in
 //! parallel, written in a fixed order, so the same seed gives the same dataset whatever the
 //! number of workers.
@@ -11,8 +11,9 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use reinbot_core::FailureMode;
 use reinbot_sim::{
-    ACTION_DIM, ChainSampler, Env, ExpertStyle, SimConfig, Task, prepare, run_expert,
+    ACTION_DIM, ChainSampler, Env, ExpertStyle, SimConfig, Task, prepare, run_expert, run_failure,
 };
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +48,12 @@ pub struct Recipe {
     pub noisy_per_task: usize,
     #[serde(default = "default_noise_levels")]
     pub noise_levels: Vec<f32>,
+    /// Scripted failures per task for each mode in `failure_modes` (source `failed`): the
+    /// expert stalls, misses or runs the sibling task's motion from the same kind of start.
+    #[serde(default)]
+    pub failed_per_task: usize,
+    #[serde(default = "default_failure_modes")]
+    pub failure_modes: Vec<FailureMode>,
     /// Play chains (5 tasks each) recorded without instructions.
     #[serde(default)]
     pub play_chains: usize,
@@ -66,6 +73,9 @@ fn default_sloppiness() -> f32 {
 fn default_noise_levels() -> Vec<f32> {
     vec![0.05, 0.1, 0.15, 0.5]
 }
+fn default_failure_modes() -> Vec<FailureMode> {
+    FailureMode::ALL.to_vec()
+}
 fn default_play_len() -> usize {
     120
 }
@@ -74,8 +84,9 @@ fn default_annotated() -> Vec<Source> {
 }
 
 impl Recipe {
-    /// A built-in recipe: `demo` (small, for the one-command demo), `tiny` (tests), `paper`
-    /// (about 50 annotated demos per task, as in the paper's setting).
+    /// A built-in recipe: `demo` (small, for the one-command demo), `tiny` (tests),
+    /// `articulated` (the articulated-object tasks), `two_mode` (succeed or fail from the same
+    /// start), `paper` (about 50 annotated demos per task, as in the paper's setting).
     pub fn builtin(name: &str) -> Option<Recipe> {
         let base = Recipe {
             seed: 0,
@@ -85,6 +96,8 @@ impl Recipe {
             sloppiness: default_sloppiness(),
             noisy_per_task: 0,
             noise_levels: default_noise_levels(),
+            failed_per_task: 0,
+            failure_modes: default_failure_modes(),
             play_chains: 0,
             play_episode_len: default_play_len(),
             annotated: default_annotated(),
@@ -119,6 +132,20 @@ impl Recipe {
                 play_chains: 20,
                 ..base
             }),
+            // Return conditioning's test bed: from the same kind of start and with the same
+            // instructions, half the demonstrations open the drawer and half run the closing
+            // motion (which achieves nothing); all of them annotated. Imitation averages the two
+            // modes; a return-conditioned policy can pick the one that succeeds.
+            "two_mode" => Some(Recipe {
+                tasks: vec!["open_drawer".into()],
+                expert_per_task: 16,
+                sloppiness: 0.2,
+                noise_levels: Vec::new(),
+                failed_per_task: 16,
+                failure_modes: vec![FailureMode::Sibling],
+                annotated: vec![Source::Expert, Source::Failed],
+                ..base
+            }),
             "paper" => Some(Recipe {
                 expert_per_task: 50,
                 noisy_per_task: 10,
@@ -129,7 +156,7 @@ impl Recipe {
         }
     }
 
-    pub const BUILTIN: [&'static str; 4] = ["tiny", "demo", "articulated", "paper"];
+    pub const BUILTIN: [&'static str; 5] = ["tiny", "demo", "articulated", "two_mode", "paper"];
 
     /// A built-in recipe by name, else a recipe TOML file.
     pub fn load(name_or_path: &str) -> Result<Recipe, DataError> {
@@ -183,6 +210,13 @@ impl Recipe {
                 }
             }
         }
+        for &mode in &self.failure_modes {
+            for t in &tasks {
+                for _ in 0..self.failed_per_task {
+                    jobs.push(Job::Failure { task: *t, mode });
+                }
+            }
+        }
         for c in 0..self.play_chains {
             jobs.push(Job::Play { chain: c as u64 });
         }
@@ -193,6 +227,7 @@ impl Recipe {
 #[derive(Debug, Clone, Copy)]
 enum Job {
     Demo { task: Task, noise: f32 },
+    Failure { task: Task, mode: FailureMode },
     Play { chain: u64 },
 }
 
@@ -310,6 +345,27 @@ fn run_job(
                 source,
                 sim_task: task.name(),
                 noise,
+                success: out.success,
+                subgoals: out.boundaries.iter().map(|b| b.step).collect(),
+            };
+            Ok(vec![rec.episode(0, rec.len(), instruction, meta)])
+        }
+        Job::Failure { task, mode } => {
+            prepare(env, task, rng.random())?;
+            let style = ExpertStyle::sample(&mut rng, recipe.sloppiness, 0.0);
+            let mut rec = Recorder::new();
+            let out = run_failure(env, task, mode, style, rng.random(), ep_len, |env, a| {
+                rec.record(env, a)
+            })?;
+            let train = task.training_instructions();
+            let mut instruction = train[rng.random_range(0..train.len())].clone();
+            if !recipe.annotated.contains(&Source::Failed) {
+                instruction.clear();
+            }
+            let meta = EpisodeMeta {
+                source: Source::Failed,
+                sim_task: task.name(),
+                noise: 0.0,
                 success: out.success,
                 subgoals: out.boundaries.iter().map(|b| b.step).collect(),
             };

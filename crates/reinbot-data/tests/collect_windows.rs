@@ -205,3 +205,34 @@ fn the_articulated_recipe_file_is_the_builtin_written_out() {
         );
     }
 }
+
+#[test]
+fn the_two_mode_recipe_holds_clean_successes_and_scripted_failures_under_one_instruction() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes/two_mode.toml");
+    let mut recipe = Recipe::from_toml(&path).unwrap();
+    assert_eq!(recipe, Recipe::builtin("two_mode").unwrap());
+    recipe.sim.static_camera = [32, 32];
+    recipe.sim.gripper_camera = [16, 16];
+    recipe.expert_per_task = 3;
+    recipe.failed_per_task = 3;
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("two_mode");
+    collect(&recipe, &out, 0, false, &|_, _| {}).unwrap();
+    let ds = LeRobotDataset::open(&out).unwrap();
+    assert_eq!(ds.num_episodes(), 6);
+    for i in 0..6 {
+        let ep = ds.read_episode(i).unwrap();
+        let expert = i < 3;
+        assert_eq!(
+            ep.meta.source,
+            if expert {
+                Source::Expert
+            } else {
+                Source::Failed
+            }
+        );
+        assert_eq!(ep.meta.success, expert, "episode {i}");
+        assert_eq!(ep.meta.sim_task, "open_drawer");
+        assert!(!ep.instruction.is_empty(), "both modes are annotated");
+    }
+}

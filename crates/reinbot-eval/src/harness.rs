@@ -319,3 +319,63 @@ pub fn table(results: &[EvalResults]) -> String {
     }
     s
 }
+
+/// Each chain's length (0–chain length), recovered from the chain success rates.
+pub fn chain_lengths(r: &EvalResults) -> Vec<f64> {
+    let mut lengths = Vec::with_capacity(r.chains);
+    let at_least = |k: usize| -> usize {
+        match k {
+            0 => r.chains,
+            k => (r.chain_sr.get(k - 1).copied().unwrap_or(0.0) * r.chains as f64).round() as usize,
+        }
+    };
+    for k in 0..=r.chain_sr.len() {
+        let exactly = at_least(k).saturating_sub(at_least(k + 1));
+        lengths.extend(std::iter::repeat_n(k as f64, exactly));
+    }
+    lengths
+}
+
+/// One result from the same policy's results under several seeds: rates and the average
+/// length over all their chains, the interval a bootstrap over the pooled chains.
+pub fn pool_seeds(results: &[EvalResults]) -> Option<EvalResults> {
+    let first = results.first()?;
+    let chains: usize = results.iter().map(|r| r.chains).sum();
+    let lengths: Vec<f64> = results.iter().flat_map(chain_lengths).collect();
+    let weighted = |f: &dyn Fn(&EvalResults) -> f64| {
+        results.iter().map(|r| f(r) * r.chains as f64).sum::<f64>() / chains.max(1) as f64
+    };
+    let mut per_task: BTreeMap<String, (usize, usize, f64)> = BTreeMap::new();
+    for r in results {
+        for (task, (attempts, successes, _)) in &r.per_task {
+            let e = per_task.entry(task.clone()).or_default();
+            e.0 += attempts;
+            e.1 += successes;
+        }
+    }
+    for e in per_task.values_mut() {
+        e.2 = e.1 as f64 / e.0.max(1) as f64;
+    }
+    let seconds: f64 = results.iter().map(|r| r.seconds).sum();
+    let env_steps: u64 = results.iter().map(|r| r.env_steps).sum();
+    Some(EvalResults {
+        policy: first.policy.clone(),
+        suite: first.suite,
+        seed: first.seed,
+        chains,
+        tasks: first.tasks.clone(),
+        avg_seq_len: weighted(&|r| r.avg_seq_len),
+        chain_sr: (0..first.chain_sr.len())
+            .map(|k| weighted(&|r| r.chain_sr.get(k).copied().unwrap_or(0.0)))
+            .collect(),
+        avg_seq_len_interval: bootstrap_interval(&lengths, first.seed),
+        per_task,
+        env_steps,
+        seconds,
+        env_steps_per_s: env_steps as f64 / seconds.max(1e-9),
+        predicted_rtg: results
+            .iter()
+            .flat_map(|r| r.predicted_rtg.clone())
+            .collect(),
+    })
+}

@@ -6,7 +6,9 @@
 pub mod harness;
 pub mod policy;
 
-pub use harness::{CALVIN_CHAIN_LEN, EvalConfig, EvalResults, evaluate, table};
+pub use harness::{
+    CALVIN_CHAIN_LEN, EvalConfig, EvalResults, chain_lengths, evaluate, pool_seeds, table,
+};
 pub use policy::{ExpertPolicy, NetworkPolicy, Policy};
 pub use reinbot_core::{ChunkExecution, Suite};
 

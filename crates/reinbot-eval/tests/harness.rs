@@ -99,3 +99,44 @@ fn chains_can_be_drawn_from_a_task_subset_and_shortened() {
     .to_string();
     assert!(err.contains("turn_on_led"), "{err}");
 }
+
+#[test]
+fn pooling_seeds_averages_over_every_chain() {
+    use reinbot_eval::{EvalResults, chain_lengths, pool_seeds};
+    let result = |seed, chains, chain_sr: Vec<f64>| {
+        let lengths_sum: f64 = chain_sr.iter().sum::<f64>();
+        EvalResults {
+            policy: "p".into(),
+            suite: reinbot_eval::Suite::Standard,
+            seed,
+            chains,
+            tasks: Vec::new(),
+            avg_seq_len: lengths_sum,
+            chain_sr,
+            avg_seq_len_interval: [0.0, 0.0],
+            per_task: [("open_drawer".to_string(), (chains, chains / 2, 0.5))].into(),
+            env_steps: 10,
+            seconds: 1.0,
+            env_steps_per_s: 10.0,
+            predicted_rtg: Vec::new(),
+        }
+    };
+    // Four chains: two of length 0, one of 1, one of 2.
+    let a = result(0, 4, vec![0.5, 0.25, 0.0, 0.0, 0.0]);
+    let mut lengths = chain_lengths(&a);
+    lengths.sort_by(f64::total_cmp);
+    assert_eq!(lengths, [0.0, 0.0, 1.0, 2.0]);
+    // Twelve chains, all of length 5.
+    let b = result(1, 12, vec![1.0; 5]);
+    let pooled = pool_seeds(&[a, b]).unwrap();
+    assert_eq!(pooled.chains, 16);
+    assert!((pooled.avg_seq_len - (3.0 + 60.0) / 16.0).abs() < 1e-9);
+    assert!((pooled.chain_sr[0] - 14.0 / 16.0).abs() < 1e-9);
+    assert_eq!(pooled.per_task["open_drawer"].0, 16);
+    let [lo, hi] = pooled.avg_seq_len_interval;
+    assert!(
+        lo < pooled.avg_seq_len && pooled.avg_seq_len < hi,
+        "{lo} {hi}"
+    );
+    assert!(pool_seeds(&[]).is_none());
+}

@@ -16,6 +16,9 @@ use crate::state::{BlockPose, SceneState, free_spot};
 use crate::tasks::{Task, drawer_place_point, stack_target, unstack_top};
 use std::f32::consts::FRAC_PI_2;
 
+mod failure;
+pub use failure::run_failure;
+
 /// The phase a waypoint belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -503,13 +506,24 @@ fn plan_unstack(
 impl Expert {
     /// Plans `task` from the environment's current scene.
     pub fn plan(task: Task, env: &Env, style: ExpertStyle, seed: u64) -> Result<Expert, SimError> {
-        let state = env.state();
-        if let Some(why) = task.precondition_failure(&state.symbolic()) {
+        if let Some(why) = task.precondition_failure(&env.state().symbolic()) {
             return Err(SimError::NotApplicable {
                 task: task.name(),
                 why: why.into(),
             });
         }
+        Expert::plan_unchecked(task, env, style, seed)
+    }
+
+    /// Plans `task`'s motion whether or not its precondition holds (a failure script runs a
+    /// sibling's motion where it can achieve nothing).
+    fn plan_unchecked(
+        task: Task,
+        env: &Env,
+        style: ExpertStyle,
+        seed: u64,
+    ) -> Result<Expert, SimError> {
+        let state = env.state();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut p = Planner {
             plan: Vec::new(),
@@ -733,10 +747,22 @@ pub fn run_expert(
     seed: u64,
     max_steps: u32,
     stop_on_success: bool,
+    on_step: impl FnMut(&mut Env, &[f32; ACTION_DIM]),
+) -> Result<ExpertEpisode, SimError> {
+    let expert = Expert::plan(task, env, style, seed)?;
+    drive(env, expert, max_steps, stop_on_success, on_step)
+}
+
+/// Runs a planned expert from the environment's current state (see [`run_expert`]).
+fn drive(
+    env: &mut Env,
+    mut expert: Expert,
+    max_steps: u32,
+    stop_on_success: bool,
     mut on_step: impl FnMut(&mut Env, &[f32; ACTION_DIM]),
 ) -> Result<ExpertEpisode, SimError> {
+    let task = expert.task;
     let start = env.state();
-    let mut expert = Expert::plan(task, env, style, seed)?;
     let mut steps = 0;
     let mut success = false;
     while steps < max_steps && !expert.done() {

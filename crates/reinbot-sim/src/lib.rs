@@ -41,7 +41,9 @@ pub mod vec_env;
 pub use chain::{ChainSampler, sample_chain};
 pub use config::{SimConfig, TableTexture, Variation};
 pub use env::{ACTION_DIM, Env, Observation, ROBOT_OBS_DIM, SCENE_OBS_DIM};
-pub use expert::{Expert, ExpertEpisode, ExpertStyle, Phase, PhaseBoundary, prepare, run_expert};
+pub use expert::{
+    Expert, ExpertEpisode, ExpertStyle, Phase, PhaseBoundary, prepare, run_expert, run_failure,
+};
 pub use reinbot_core::Image;
 pub use reinbot_core::Suite;
 pub use scene::BlockId;

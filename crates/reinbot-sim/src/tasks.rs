@@ -119,6 +119,26 @@ impl Task {
         }
     }
 
+    /// The task whose motion goes the other way from the same start (open ↔ close, left ↔
+    /// right, on ↔ off by the switch). The LED's button toggles either way and the pick-and-place
+    /// tasks have no opposite, so they have none.
+    pub fn sibling(&self) -> Option<Task> {
+        use Task::*;
+        Some(match *self {
+            OpenDrawer => CloseDrawer,
+            CloseDrawer => OpenDrawer,
+            MoveSliderLeft => MoveSliderRight,
+            MoveSliderRight => MoveSliderLeft,
+            TurnOnLightbulb => TurnOffLightbulb,
+            TurnOffLightbulb => TurnOnLightbulb,
+            PushBlockLeft(b) => PushBlockRight(b),
+            PushBlockRight(b) => PushBlockLeft(b),
+            RotateBlockLeft(b) => RotateBlockRight(b),
+            RotateBlockRight(b) => RotateBlockLeft(b),
+            _ => return None,
+        })
+    }
+
     /// Four training instructions followed by two held out for the unseen-instruction suite.
     pub fn instructions(&self) -> [String; 6] {
         use Task::*;

@@ -150,3 +150,67 @@ fn an_expert_refuses_a_task_whose_precondition_fails() {
     .unwrap_err();
     assert!(err.to_string().contains("close_drawer"), "{err}");
 }
+
+#[test]
+fn every_scripted_failure_mode_fails_almost_every_task() {
+    use reinbot_core::FailureMode;
+    use reinbot_sim::run_failure;
+    let mut env = Env::new(SimConfig::default()).unwrap();
+    for &mode in FailureMode::ALL {
+        let (mut runs, mut successes) = (0, 0);
+        for task in Task::all() {
+            let mut task_successes = 0;
+            for seed in 0..6u64 {
+                prepare(&mut env, task, 1000 + seed).unwrap();
+                let ep = run_failure(
+                    &mut env,
+                    task,
+                    mode,
+                    ExpertStyle::clean(),
+                    seed,
+                    240,
+                    |_, _| {},
+                )
+                .unwrap();
+                assert!(ep.steps > 10, "{mode} {}: {} steps", task.name(), ep.steps);
+                task_successes += ep.success as usize;
+                runs += 1;
+            }
+            eprintln!("{mode:8} {:32} {task_successes}/6 succeed", task.name());
+            successes += task_successes;
+        }
+        // A script may succeed by chance (a miss that still knocks a block over the line),
+        // but a mode that fails only sometimes is noise, not a systematic failure.
+        let rate = successes as f64 / runs as f64;
+        assert!(rate <= 0.05, "{mode}: {successes}/{runs} succeed");
+    }
+}
+
+#[test]
+fn a_failure_script_starts_like_the_expert_and_then_departs() {
+    use reinbot_core::FailureMode;
+    use reinbot_sim::run_failure;
+    let task = Task::OpenDrawer;
+    let record = |mode: Option<FailureMode>| {
+        let mut env = Env::new(SimConfig::default()).unwrap();
+        prepare(&mut env, task, 7).unwrap();
+        let mut actions = Vec::new();
+        let push = |_: &mut Env, a: &[f32; 5]| actions.push(*a);
+        match mode {
+            None => run_expert(&mut env, task, ExpertStyle::clean(), 3, 240, false, push),
+            Some(m) => run_failure(&mut env, task, m, ExpertStyle::clean(), 3, 240, push),
+        }
+        .unwrap();
+        actions
+    };
+    let expert = record(None);
+    for mode in [FailureMode::Stall, FailureMode::Miss] {
+        let failing = record(Some(mode));
+        // The same approach from the same start, then a different motion.
+        assert_eq!(failing[..5], expert[..5], "{mode}");
+        assert_ne!(failing, expert, "{mode}");
+    }
+    // The sibling (close the drawer) heads elsewhere from the first step of the motion.
+    let sibling = record(Some(FailureMode::Sibling));
+    assert_ne!(sibling[..20], expert[..20]);
+}

@@ -3,14 +3,16 @@
 //! reinbot's main job as a library: a mixed-quality dataset collected from the built-in
 //! simulator and rewarded ([`prepare_dataset`]), one policy trained per study row
 //! (pre-training on all data, fine-tuning on the annotated episodes), each evaluated on
-//! CALVIN-protocol chains, and the table and figures written ([`run_study`]). `reinbot demo`
-//! and `reinbot bench table1|table2|fig5|train` all go through it; the command line keeps
-//! only flags and printing.
+//! CALVIN-protocol chains, and the table and figures written ([`run_study`]), once or once per
+//! seed with every chain of every seed pooled ([`run_seeded_study`]). `reinbot demo` and
+//! `reinbot bench table1|table2|fig5|two-mode` all go through it; the command line keeps only
+//! flags and printing.
 
 mod dataset;
 mod figures;
 pub mod returns;
 pub mod rows;
+mod seeds;
 pub mod subgoals;
 mod train;
 
@@ -23,7 +25,8 @@ use reinbot_sim::config::SimConfig;
 use serde::Serialize;
 
 pub use dataset::prepare_dataset;
-pub use rows::{Row, demo_rows, fig5_rows, table1_rows, table2_rows};
+pub use rows::{Row, demo_rows, fig5_rows, table1_rows, table2_rows, two_mode_rows};
+pub use seeds::{SeededOutcome, SeededRow, run_seeded_study};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {
@@ -207,28 +210,14 @@ pub fn run_study(
     let seconds = started.elapsed().as_secs_f64();
     let only: Vec<EvalResults> = results.iter().map(|r| r.1.clone()).collect();
     let markdown = format!(
-        "# {title}\n\npreset `{}`, cameras {}, recipe `{}`, tasks: {}, pre-training {} + fine-tuning {} steps at batch {}, seed {}, {} chains of {}, EP_LEN {}, execution `{}`; {:.0} s in all (`{}`).\n\n{}",
-        cfg.preset,
-        if cfg.cameras.is_empty() {
-            "all".to_string()
-        } else {
-            cfg.cameras.join(", ")
-        },
-        cfg.recipe,
+        "# {title}\n\n{}, tasks: {}, seed {}; {seconds:.0} s in all (`{}`).\n\n{}",
+        settings(cfg),
         if tasks.is_empty() {
             "all 27".to_string()
         } else {
             tasks.join(", ")
         },
-        cfg.pretrain_steps,
-        cfg.finetune_steps,
-        cfg.batch,
         cfg.seed,
-        cfg.chains,
-        cfg.chain_len,
-        cfg.ep_len,
-        cfg.execution,
-        seconds,
         cfg.command,
         table(&only)
     );
@@ -251,6 +240,27 @@ pub fn run_study(
         seconds,
         out: out.to_path_buf(),
     })
+}
+
+/// What every row of a study shares, as its table's header line says it.
+pub(crate) fn settings(cfg: &StudyConfig) -> String {
+    format!(
+        "preset `{}`, cameras {}, recipe `{}`, pre-training {} + fine-tuning {} steps at batch {}, {} chains of {}, EP_LEN {}, execution `{}`",
+        cfg.preset,
+        if cfg.cameras.is_empty() {
+            "all".to_string()
+        } else {
+            cfg.cameras.join(", ")
+        },
+        cfg.recipe,
+        cfg.pretrain_steps,
+        cfg.finetune_steps,
+        cfg.batch,
+        cfg.chains,
+        cfg.chain_len,
+        cfg.ep_len,
+        cfg.execution,
+    )
 }
 
 fn to_json(v: &impl Serialize) -> String {

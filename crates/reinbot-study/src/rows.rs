@@ -92,6 +92,25 @@ pub fn table2_rows() -> Vec<Row> {
     .collect()
 }
 
+/// Return conditioning on data where, from the same start and instruction, half the
+/// demonstrations succeed and half fail the same way (the `two_mode` recipe): imitation
+/// against ReinboT's two ways of conditioning actions, under the sparse and the dense return.
+pub fn two_mode_rows() -> Vec<Row> {
+    use RewardMode::*;
+    let value = |name: &str, mode| Row {
+        conditioning: RtgConditioning::Value,
+        ..Row::new(name, Variant::Reinbot, mode)
+    };
+    vec![
+        Row::new("GR-1 (all data)", Variant::Gr1, Sparse),
+        Row::new("ReinboT (sparse, hidden)", Variant::Reinbot, Sparse),
+        value("ReinboT (sparse, value)", Sparse),
+        Row::new("ReinboT (dense, full, hidden)", Variant::Reinbot, DenseFull),
+        value("ReinboT (dense, full, value)", DenseFull),
+        value("ReinboT (dense, single, value)", DenseSingle),
+    ]
+}
+
 /// Fig. 5: ReinboT trained with several expectiles m; the figure overlays each one's predicted
 /// RTG on the dataset's.
 pub fn fig5_rows() -> Vec<Row> {

@@ -116,7 +116,7 @@ impl TrainConfig {
                 state_arm: (0..6).collect(),
                 state_gripper: 11,
                 action_gripper: 4,
-                rtg_scale: RtgScale::DatasetMax,
+                rtg_scale: RtgScale::default(),
             },
             model,
             optim: OptimConfig {

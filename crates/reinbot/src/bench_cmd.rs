@@ -18,6 +18,10 @@ pub enum BenchCommand {
     /// Fig. 5: ReinboT trained with expectile m = 0.5, 0.7, 0.9, 0.99; their predicted RTG
     /// against the dataset's in one histogram (runs/fig5/rtg_predicted_vs_data.png).
     Fig5(crate::study::StudyArgs),
+    /// Return conditioning where imitation must fail: from the same start and instruction half
+    /// the demos open the drawer and half run the closing motion. GR-1 against ReinboT with the
+    /// paper's `hidden` and our `value` conditioning, sparse and dense returns, seeds 0, 1, 2.
+    TwoMode(crate::study::TwoModeArgs),
     /// The sub-goal detector against the simulator experts' recorded phase boundaries, at
     /// each action-noise level: precision and recall within --tol steps, for the config's
     /// rule (default: ARM's) beside the noise-robust one.
@@ -131,6 +135,28 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             &args,
             "runs/fig5",
         ),
+        BenchCommand::TwoMode(args) => {
+            let names: Vec<String> = reinbot_study::two_mode_rows()
+                .iter()
+                .map(|r| r.name.clone())
+                .collect();
+            let Some(rows) =
+                reinbot_study::rows::select(reinbot_study::two_mode_rows(), &args.rows)
+            else {
+                anyhow::bail!(
+                    "--rows {:?} matches none of: {}",
+                    args.rows,
+                    names.join("; ")
+                );
+            };
+            crate::study::run_rows(
+                "Return conditioning on two-mode data (succeed or fail from the same start)",
+                &rows,
+                &args.config(),
+                &args.seeds,
+                &args.out,
+            )
+        }
         BenchCommand::Table2(args) => study(
             "Table 2: reward ablations",
             reinbot_study::table2_rows(),

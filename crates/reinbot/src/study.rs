@@ -1,4 +1,4 @@
-//! The flags of the studies (`reinbot demo`, `reinbot bench table1|table2|fig5`) and their
+//! The flags of the studies (`reinbot demo`, `reinbot bench table1|table2|fig5|two-mode`) and their
 //! printing; the work is `reinbot_study::run_study`.
 
 use std::path::{Path, PathBuf};
@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use clap::Args;
 use reinbot_core::{ChunkExecution, Preset};
-use reinbot_study::{Row, StudyConfig, run_study};
+use reinbot_study::{Row, StudyConfig, run_seeded_study, run_study};
 
 #[derive(Args, Clone)]
 pub struct StudyArgs {
@@ -37,6 +37,10 @@ pub struct StudyArgs {
     pub chain_len: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Run the whole study once per seed (each under OUT/seed-N: its own episodes, training and
+    /// chains) and pool them into one table; replaces --seed.
+    #[arg(long, value_delimiter = ',')]
+    pub seeds: Vec<u64>,
     #[arg(long, default_value_t = 10)]
     pub envs: usize,
     /// How predicted chunks become actions. Ensemble is the default because re-planning every
@@ -96,12 +100,76 @@ pub fn study(title: &str, rows: Vec<Row>, args: &StudyArgs, default_out: &str) -
         );
     };
     let out = args.out.clone().unwrap_or_else(|| default_out.into());
-    let outcome = run_study(title, &rows, &args.config(), Path::new(&out))?;
-    println!("{}", outcome.markdown);
-    println!(
-        "{:.0} s; tables and plots in {}",
-        outcome.seconds,
-        outcome.out.display()
-    );
+    run_rows(title, &rows, &args.config(), &args.seeds, Path::new(&out))
+}
+
+/// Runs `rows` under `cfg`, once or once per seed, and prints the table.
+pub fn run_rows(
+    title: &str,
+    rows: &[Row],
+    cfg: &StudyConfig,
+    seeds: &[u64],
+    out: &Path,
+) -> Result<()> {
+    let (markdown, seconds) = if seeds.is_empty() {
+        let o = run_study(title, rows, cfg, out)?;
+        (o.markdown, o.seconds)
+    } else {
+        let o = run_seeded_study(title, rows, cfg, seeds, out)?;
+        (o.markdown, o.seconds)
+    };
+    println!("{markdown}");
+    println!("{seconds:.0} s; tables and plots in {}", out.display());
     Ok(())
+}
+
+/// `reinbot bench two-mode`: return conditioning where imitation must fail half the time.
+#[derive(Args, Clone)]
+pub struct TwoModeArgs {
+    /// Output folder (dataset, runs, tables).
+    #[arg(long, default_value = "runs/two-mode")]
+    pub out: PathBuf,
+    /// Data recipe (the built-in `two_mode`: open_drawer, 16 clean demos and 16 that run the
+    /// closing motion, all annotated).
+    #[arg(long, default_value = "two_mode")]
+    pub recipe: String,
+    /// Seeds: each collects its own episodes, trains every row and evaluates it.
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    pub seeds: Vec<u64>,
+    /// Training steps on all (annotated) data.
+    #[arg(long, default_value_t = 1500)]
+    pub steps: usize,
+    #[arg(long, default_value_t = 16)]
+    pub batch: usize,
+    /// Evaluation episodes per row and seed.
+    #[arg(long, default_value_t = 40)]
+    pub episodes: usize,
+    /// Run only the rows whose name contains one of these (comma-separated, case-insensitive).
+    #[arg(long, value_delimiter = ',')]
+    pub rows: Vec<String>,
+    /// Recollect the datasets and retrain everything.
+    #[arg(long)]
+    pub force: bool,
+}
+
+impl TwoModeArgs {
+    /// Tiny, proprio + language only (the drawer sits where it always does), single tasks.
+    pub fn config(&self) -> StudyConfig {
+        StudyConfig {
+            recipe: self.recipe.clone(),
+            preset: Preset::Tiny,
+            pretrain_steps: self.steps,
+            finetune_steps: 0,
+            batch: self.batch,
+            chains: self.episodes,
+            chain_len: 1,
+            envs: 10,
+            cameras: vec!["none".into()],
+            force: self.force,
+            progress: true,
+            gifs: 1,
+            command: std::env::args().collect::<Vec<_>>().join(" "),
+            ..StudyConfig::default()
+        }
+    }
 }

@@ -44,7 +44,7 @@ pub struct TrainArgs {
     /// λ, the weight of the RTG loss (L_RTG is on the raw return scale whatever --rtg-scale).
     #[arg(long)]
     rtg_weight: Option<f64>,
-    /// What the RTG head's targets are divided by [default: dataset_max].
+    /// What the RTG head's targets are divided by [default: raw, the paper's scale].
     #[arg(long, value_enum)]
     rtg_scale: Option<RtgScale>,
     /// What conditions the action decoder besides [ACTION] [default: hidden].

@@ -1,0 +1,80 @@
+//! Return conditioning, tested where it must matter: from the same kind of start and with the
+//! same instructions, half the demonstrations open the drawer and half run the closing motion,
+//! which achieves nothing (the `two_mode` recipe). Imitation (GR-1) learns the mixture: it
+//! picks one motion per training run, so it succeeds on some seeds and fails on others. ReinboT
+//! whose action decoder reads the return (`value` conditioning: the true return in training,
+//! its own upper-expectile prediction when acting) must pick the motion that succeeds.
+
+use std::path::Path;
+
+use reinbot_core::{Preset, RewardMode, Variant};
+use reinbot_study::{Row, StudyConfig, run_seeded_study, run_study, two_mode_rows};
+
+fn config() -> StudyConfig {
+    StudyConfig {
+        recipe: "two_mode".into(),
+        preset: Preset::Tiny,
+        pretrain_steps: 1500,
+        finetune_steps: 0,
+        batch: 16,
+        chains: 40,
+        chain_len: 1,
+        envs: 10,
+        cameras: vec!["none".into()],
+        gifs: 0,
+        ..StudyConfig::default()
+    }
+}
+
+/// The last validation R² of the RTG head that a run wrote to its `metrics.jsonl`.
+fn held_out_r2(run: &Path) -> f64 {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["kind"] == "val")
+        .filter_map(|v| v["loss"]["rtg_r2"].as_f64())
+        .last()
+        .expect("validation lines with rtg_r2")
+}
+
+#[test]
+fn value_conditioning_picks_the_succeeding_mode_where_imitation_cannot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let names = [
+        "GR-1 (all data)",
+        "ReinboT (dense, full, hidden)",
+        "ReinboT (dense, full, value)",
+    ];
+    let rows: Vec<Row> = two_mode_rows()
+        .into_iter()
+        .filter(|r| names.contains(&r.name.as_str()))
+        .collect();
+    assert_eq!(rows.len(), names.len());
+    let outcome =
+        run_seeded_study("two-mode test", &rows, &config(), &[0, 1, 2], tmp.path()).unwrap();
+    eprintln!("{}", outcome.markdown);
+    let score = |name: &str| {
+        let row = outcome.rows.iter().find(|r| r.name == name).unwrap();
+        assert_eq!(row.pooled.chains, 120);
+        row.pooled.avg_seq_len
+    };
+    let (gr1, hidden, value) = (score(names[0]), score(names[1]), score(names[2]));
+    eprintln!("success over 3 × 40 episodes: GR-1 {gr1:.3}, hidden {hidden:.3}, value {value:.3}");
+    assert!(value >= 0.9, "value conditioning: {value:.3}");
+    assert!(
+        value - gr1 >= 0.3,
+        "value conditioning {value:.3} against imitation {gr1:.3}"
+    );
+
+    // The RTG head is a function of the observation: at m = 0.5 (the conditional mean) its
+    // prediction on held-out windows explains at least half the variance of the return.
+    let mean = Row {
+        expectile: Some(0.5),
+        ..Row::new("ReinboT m = 0.5", Variant::Reinbot, RewardMode::DenseFull)
+    };
+    let seed0 = tmp.path().join("seed-0");
+    run_study("two-mode R²", &[mean], &config(), &seed0).unwrap();
+    let r2 = held_out_r2(&seed0.join("reinbot-m-0-5/pretrain"));
+    eprintln!("held-out R² of the RTG head at m = 0.5: {r2:.3}");
+    assert!(r2 >= 0.5, "R² {r2:.3}");
+}
