@@ -11,7 +11,7 @@ use reinbot_data::summary::summarise;
 
 #[derive(Args)]
 pub struct CollectArgs {
-    /// A built-in recipe (tiny, demo, articulated, paper) or a recipe TOML file.
+    /// A built-in recipe (tiny, demo, articulated, two_mode, paper) or a recipe TOML file.
     #[arg(long, default_value = "demo")]
     recipe: String,
     /// Output dataset directory (LeRobot v3.0).
