@@ -13,7 +13,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use reinbot_core::FailureMode;
 use reinbot_sim::{
-    ACTION_DIM, ChainSampler, Env, ExpertStyle, SimConfig, Task, prepare, run_expert, run_failure,
+    ACTION_DIM, ChainSampler, Env, ExpertEpisode, ExpertStyle, SimConfig, Task, prepare,
+    run_expert, run_failure,
 };
 use serde::{Deserialize, Serialize};
 
@@ -314,6 +315,32 @@ impl Recorder {
     }
 }
 
+/// A recorded single-task run as an episode: one of the task's training instructions (kept
+/// only if the recipe annotates `source`) and the run's outcome and sub-goals.
+fn task_episode(
+    recipe: &Recipe,
+    rec: &Recorder,
+    task: Task,
+    out: &ExpertEpisode,
+    source: Source,
+    noise: f32,
+    rng: &mut ChaCha8Rng,
+) -> Episode {
+    let train = task.training_instructions();
+    let mut instruction = train[rng.random_range(0..train.len())].clone();
+    if !recipe.annotated.contains(&source) {
+        instruction.clear();
+    }
+    let meta = EpisodeMeta {
+        source,
+        sim_task: task.name(),
+        noise,
+        success: out.success,
+        subgoals: out.boundaries.iter().map(|b| b.step).collect(),
+    };
+    rec.episode(0, rec.len(), instruction, meta)
+}
+
 fn run_job(
     recipe: &Recipe,
     env: &mut Env,
@@ -331,24 +358,14 @@ fn run_job(
             let out = run_expert(env, task, style, rng.random(), ep_len, false, |env, a| {
                 rec.record(env, a)
             })?;
-            let train = task.training_instructions();
-            let mut instruction = train[rng.random_range(0..train.len())].clone();
             let source = match (out.success, noise > 0.0) {
                 (false, _) => Source::Failed,
                 (true, false) => Source::Expert,
                 (true, true) => Source::Noisy,
             };
-            if !recipe.annotated.contains(&source) {
-                instruction.clear();
-            }
-            let meta = EpisodeMeta {
-                source,
-                sim_task: task.name(),
-                noise,
-                success: out.success,
-                subgoals: out.boundaries.iter().map(|b| b.step).collect(),
-            };
-            Ok(vec![rec.episode(0, rec.len(), instruction, meta)])
+            Ok(vec![task_episode(
+                recipe, &rec, task, &out, source, noise, &mut rng,
+            )])
         }
         Job::Failure { task, mode } => {
             prepare(env, task, rng.random())?;
@@ -357,19 +374,15 @@ fn run_job(
             let out = run_failure(env, task, mode, style, rng.random(), ep_len, |env, a| {
                 rec.record(env, a)
             })?;
-            let train = task.training_instructions();
-            let mut instruction = train[rng.random_range(0..train.len())].clone();
-            if !recipe.annotated.contains(&Source::Failed) {
-                instruction.clear();
-            }
-            let meta = EpisodeMeta {
-                source: Source::Failed,
-                sim_task: task.name(),
-                noise: 0.0,
-                success: out.success,
-                subgoals: out.boundaries.iter().map(|b| b.step).collect(),
-            };
-            Ok(vec![rec.episode(0, rec.len(), instruction, meta)])
+            Ok(vec![task_episode(
+                recipe,
+                &rec,
+                task,
+                &out,
+                Source::Failed,
+                0.0,
+                &mut rng,
+            )])
         }
         Job::Play { chain } => {
             let sampler = ChainSampler::new(

@@ -136,19 +136,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             "runs/fig5",
         ),
         BenchCommand::TwoMode(args) => {
-            let names: Vec<String> = reinbot_study::two_mode_rows()
-                .iter()
-                .map(|r| r.name.clone())
-                .collect();
-            let Some(rows) =
-                reinbot_study::rows::select(reinbot_study::two_mode_rows(), &args.rows)
-            else {
-                anyhow::bail!(
-                    "--rows {:?} matches none of: {}",
-                    args.rows,
-                    names.join("; ")
-                );
-            };
+            let rows = crate::study::select_rows(reinbot_study::two_mode_rows(), &args.rows)?;
             crate::study::run_rows(
                 "Return conditioning on two-mode data (succeed or fail from the same start)",
                 &rows,

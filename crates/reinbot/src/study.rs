@@ -91,16 +91,21 @@ impl StudyArgs {
 /// Runs the rows `--rows` selects, writing under `--out` (default `default_out`), and prints
 /// the table.
 pub fn study(title: &str, rows: Vec<Row>, args: &StudyArgs, default_out: &str) -> Result<()> {
-    let names: Vec<&str> = rows.iter().map(|r| r.name.as_str()).collect();
-    let Some(rows) = reinbot_study::rows::select(rows.clone(), &args.rows) else {
-        anyhow::bail!(
-            "--rows {:?} matches none of the rows: {}",
-            args.rows,
-            names.join("; ")
-        );
-    };
+    let rows = select_rows(rows, &args.rows)?;
     let out = args.out.clone().unwrap_or_else(|| default_out.into());
     run_rows(title, &rows, &args.config(), &args.seeds, Path::new(&out))
+}
+
+/// The rows whose name contains one of `patterns` (`--rows`); an error listing every row's
+/// name when none does.
+pub fn select_rows(rows: Vec<Row>, patterns: &[String]) -> Result<Vec<Row>> {
+    let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
+    reinbot_study::rows::select(rows, patterns).ok_or_else(|| {
+        anyhow::anyhow!(
+            "--rows {patterns:?} matches none of the rows: {}",
+            names.join("; ")
+        )
+    })
 }
 
 /// Runs `rows` under `cfg`, once or once per seed, and prints the table.
