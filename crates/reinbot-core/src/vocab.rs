@@ -211,6 +211,14 @@ impl Default for RtgScale {
 }
 
 vocabulary! {
+    /// A named reward configuration (`reinbot_reward::reward::RewardConfig::preset`).
+    "reward preset", pub enum RewardPreset {
+        Paper = "paper": "the paper's weights (0.1, 0.1, 0.01, 0.1), r3 on per-step differences",
+        Ranked = "ranked": "ours: r3 in physical units, completion weighted 1.0, so the return ranks behaviour within a task",
+    }
+}
+
+vocabulary! {
     /// What the action decoder is conditioned on besides the [ACTION] token.
     "RTG conditioning", pub enum RtgConditioning {
         Hidden = "hidden": "the RTG decoder's hidden layer (the paper)",

@@ -55,6 +55,12 @@ pub struct Recipe {
     pub failed_per_task: usize,
     #[serde(default = "default_failure_modes")]
     pub failure_modes: Vec<FailureMode>,
+    /// Expert chains (5 of the recipe's tasks each, CALVIN's protocol) whose subtasks are
+    /// stored as annotated expert demos, each starting where the previous one ended: the starts
+    /// a policy meets from the second task of an evaluation chain on. Their own chain seed, so
+    /// they are not the evaluation's chains.
+    #[serde(default)]
+    pub expert_chains: usize,
     /// Play chains (5 tasks each) recorded without instructions.
     #[serde(default)]
     pub play_chains: usize,
@@ -85,7 +91,7 @@ fn default_annotated() -> Vec<Source> {
 }
 
 impl Recipe {
-    /// A built-in recipe: `demo` (small, for the one-command demo), `tiny` (tests),
+    /// A built-in recipe: `demo` (the one-command demo's mixed data), `tiny` (tests),
     /// `articulated` (the articulated-object tasks), `two_mode` (succeed or fail from the same
     /// start), `paper` (about 50 annotated demos per task, as in the paper's setting).
     pub fn builtin(name: &str) -> Option<Recipe> {
@@ -99,6 +105,7 @@ impl Recipe {
             noise_levels: default_noise_levels(),
             failed_per_task: 0,
             failure_modes: default_failure_modes(),
+            expert_chains: 0,
             play_chains: 0,
             play_episode_len: default_play_len(),
             annotated: default_annotated(),
@@ -117,9 +124,17 @@ impl Recipe {
                 play_episode_len: 60,
                 ..base
             }),
+            // `reinbot demo`'s mixed-quality data (recipes/demo.toml is this recipe written out):
+            // the articulated-object tasks, annotated clean demos from the home pose and from
+            // expert chains (so later tasks of a chain start where policies meet them), and,
+            // without instructions, noisy rollouts, scripted failures of every mode and play.
             "demo" => Some(Recipe {
+                tasks: reinbot_sim::tasks::ARTICULATED.map(String::from).to_vec(),
                 expert_per_task: 4,
-                noisy_per_task: 1,
+                expert_chains: 12,
+                sloppiness: 0.2,
+                noisy_per_task: 2,
+                failed_per_task: 2,
                 play_chains: 10,
                 ..base
             }),
@@ -218,6 +233,9 @@ impl Recipe {
                 }
             }
         }
+        for c in 0..self.expert_chains {
+            jobs.push(Job::Chain { chain: c as u64 });
+        }
         for c in 0..self.play_chains {
             jobs.push(Job::Play { chain: c as u64 });
         }
@@ -229,7 +247,60 @@ impl Recipe {
 enum Job {
     Demo { task: Task, noise: f32 },
     Failure { task: Task, mode: FailureMode },
+    Chain { chain: u64 },
     Play { chain: u64 },
+}
+
+/// The seeds of the chain samplers: play and annotated chains differ from each other and from
+/// the evaluation's (seeded with the study's seed itself).
+const PLAY_CHAIN_SEED: u64 = 0x5eed;
+const EXPERT_CHAIN_SEED: u64 = 0xa770_c4a1;
+/// Tasks per recorded chain (CALVIN's).
+const CHAIN_LEN: usize = 5;
+
+/// One task of a recorded chain: its steps `start..end` of the recording.
+struct ChainPart {
+    task: Task,
+    start: usize,
+    end: usize,
+    out: ExpertEpisode,
+}
+
+/// Runs the expert through `chain` from its start state, recording every step, until a task
+/// fails or is not applicable. Each task ends at its success, as in evaluation.
+fn run_chain(
+    recipe: &Recipe,
+    env: &mut Env,
+    chain: &reinbot_sim::chain::Chain,
+    rng: &mut ChaCha8Rng,
+    rec: &mut Recorder,
+) -> Result<(Vec<ChainPart>, bool), DataError> {
+    let ep_len = env.config().ep_len;
+    env.reset_to(&chain.initial);
+    let mut parts = Vec::new();
+    for task in chain.tasks() {
+        let start = rec.len();
+        let style = ExpertStyle::sample(rng, recipe.sloppiness, 0.0);
+        match run_expert(env, task, style, rng.random(), ep_len, true, |env, a| {
+            rec.record(env, a)
+        }) {
+            Ok(out) => {
+                let success = out.success;
+                parts.push(ChainPart {
+                    task,
+                    start,
+                    end: rec.len(),
+                    out,
+                });
+                if !success {
+                    return Ok((parts, false));
+                }
+            }
+            Err(reinbot_sim::SimError::NotApplicable { .. }) => return Ok((parts, false)),
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok((parts, true))
 }
 
 /// What a collection produced and how fast.
@@ -320,6 +391,7 @@ impl Recorder {
 fn task_episode(
     recipe: &Recipe,
     rec: &Recorder,
+    steps: std::ops::Range<usize>,
     task: Task,
     out: &ExpertEpisode,
     source: Source,
@@ -338,7 +410,7 @@ fn task_episode(
         success: out.success,
         subgoals: out.boundaries.iter().map(|b| b.step).collect(),
     };
-    rec.episode(0, rec.len(), instruction, meta)
+    rec.episode(steps.start, steps.end, instruction, meta)
 }
 
 fn run_job(
@@ -364,7 +436,14 @@ fn run_job(
                 (true, true) => Source::Noisy,
             };
             Ok(vec![task_episode(
-                recipe, &rec, task, &out, source, noise, &mut rng,
+                recipe,
+                &rec,
+                0..rec.len(),
+                task,
+                &out,
+                source,
+                noise,
+                &mut rng,
             )])
         }
         Job::Failure { task, mode } => {
@@ -377,6 +456,7 @@ fn run_job(
             Ok(vec![task_episode(
                 recipe,
                 &rec,
+                0..rec.len(),
                 task,
                 &out,
                 Source::Failed,
@@ -384,36 +464,52 @@ fn run_job(
                 &mut rng,
             )])
         }
+        Job::Chain { chain } => {
+            let tasks = recipe.tasks.clone();
+            let sampler = ChainSampler::with_tasks(
+                recipe.seed ^ EXPERT_CHAIN_SEED,
+                env.config().variation.distractors as usize,
+                &tasks,
+                CHAIN_LEN,
+            )
+            .map_err(|e| DataError::Invalid(format!("recipe field `expert_chains`: {e}")))?;
+            let chain = sampler.chain(chain);
+            let mut rec = Recorder::new();
+            let (parts, _) = run_chain(recipe, env, &chain, &mut rng, &mut rec)?;
+            Ok(parts
+                .iter()
+                .filter(|p| p.end - p.start >= 2)
+                .map(|p| {
+                    let source = if p.out.success {
+                        Source::Expert
+                    } else {
+                        Source::Failed
+                    };
+                    task_episode(
+                        recipe,
+                        &rec,
+                        p.start..p.end,
+                        p.task,
+                        &p.out,
+                        source,
+                        0.0,
+                        &mut rng,
+                    )
+                })
+                .collect())
+        }
         Job::Play { chain } => {
             let sampler = ChainSampler::new(
-                recipe.seed ^ 0x5eed,
+                recipe.seed ^ PLAY_CHAIN_SEED,
                 env.config().variation.distractors as usize,
             );
             let chain = sampler.chain(chain);
-            env.reset_to(&chain.initial);
             let mut rec = Recorder::new();
-            let mut subgoals = Vec::new();
-            let mut all_ok = true;
-            for task in chain.tasks() {
-                let offset = rec.len() as u32;
-                let style = ExpertStyle::sample(&mut rng, recipe.sloppiness, 0.0);
-                match run_expert(env, task, style, rng.random(), ep_len, true, |env, a| {
-                    rec.record(env, a)
-                }) {
-                    Ok(out) => {
-                        subgoals.extend(out.boundaries.iter().map(|b| b.step + offset));
-                        if !out.success {
-                            all_ok = false;
-                            break;
-                        }
-                    }
-                    Err(reinbot_sim::SimError::NotApplicable { .. }) => {
-                        all_ok = false;
-                        break;
-                    }
-                    Err(e) => return Err(e.into()),
-                }
-            }
+            let (parts, all_ok) = run_chain(recipe, env, &chain, &mut rng, &mut rec)?;
+            let subgoals: Vec<u32> = parts
+                .iter()
+                .flat_map(|p| p.out.boundaries.iter().map(|b| b.step + p.start as u32))
+                .collect();
             let mut episodes = Vec::new();
             let step = recipe.play_episode_len.max(2);
             let mut a = 0;

@@ -189,6 +189,8 @@ fn the_articulated_recipe_file_is_the_builtin_written_out() {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes/articulated.toml");
     let file = Recipe::from_toml(&path).unwrap();
     assert_eq!(file, Recipe::builtin("articulated").unwrap());
+    let demo = Recipe::from_toml(&path.with_file_name("demo.toml")).unwrap();
+    assert_eq!(demo, Recipe::builtin("demo").unwrap());
     // Its tasks make CALVIN chains of five (eight categories).
     let tasks = file.task_list().unwrap();
     let categories: std::collections::BTreeSet<String> =
@@ -235,4 +237,56 @@ fn the_two_mode_recipe_holds_clean_successes_and_scripted_failures_under_one_ins
         assert_eq!(ep.meta.sim_task, "open_drawer");
         assert!(!ep.instruction.is_empty(), "both modes are annotated");
     }
+}
+
+/// Expert chains give annotated demos that start where the previous task ended, not at home:
+/// the starts a policy meets from a chain's second task on.
+#[test]
+fn expert_chains_store_each_subtask_as_an_annotated_demo_from_where_the_last_one_ended() {
+    let mut recipe = Recipe::builtin("demo").unwrap();
+    recipe.sim.static_camera = [32, 32];
+    recipe.sim.gripper_camera = [16, 16];
+    recipe.expert_per_task = 0;
+    recipe.noisy_per_task = 0;
+    recipe.failed_per_task = 0;
+    recipe.play_chains = 0;
+    recipe.expert_chains = 2;
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("chains");
+    collect(&recipe, &out, 0, false, &|_, _| {}).unwrap();
+    let ds = LeRobotDataset::open(&out).unwrap();
+    assert!(
+        ds.num_episodes() >= 8,
+        "two chains of five, the expert rarely fails"
+    );
+    let tasks = recipe.task_list().unwrap();
+    let (mut from_home, mut elsewhere) = (0, 0);
+    let home = ds.read_episode(0).unwrap();
+    let home_state = home.f32("observation.state").unwrap().1[..12].to_vec();
+    for i in 0..ds.num_episodes() {
+        let ep = ds.read_episode(i).unwrap();
+        assert!(
+            tasks.iter().any(|t| t.name() == ep.meta.sim_task),
+            "{}",
+            ep.meta.sim_task
+        );
+        if ep.meta.success {
+            assert_eq!(ep.meta.source, Source::Expert);
+            assert!(!ep.instruction.is_empty(), "chain subtasks are annotated");
+        } else {
+            assert_eq!(ep.meta.source, Source::Failed);
+        }
+        let first = &ep.f32("observation.state").unwrap().1[..12];
+        let moved = first
+            .iter()
+            .zip(&home_state)
+            .any(|(a, b)| (a - b).abs() > 1e-3);
+        if moved {
+            elsewhere += 1;
+        } else {
+            from_home += 1;
+        }
+    }
+    assert_eq!(from_home, 2, "each chain starts at home, once");
+    assert!(elsewhere >= 6, "{elsewhere} subtasks start away from home");
 }

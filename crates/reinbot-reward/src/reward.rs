@@ -19,10 +19,22 @@ pub enum CompletionMode {
     FinalSteps,
 }
 
+/// The units r3's derivatives are taken in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SmoothnessUnits {
+    /// Per-step differences (Δq, Δ²q, Δa, Δ²a): at 20 Hz a joint's step is ~1e-2, so the
+    /// joint terms are ~1e-4 and jerk costs next to nothing.
+    PerStep,
+    /// Per second and per second² (q̇ = Δq·fps, q̈ = Δ²q·fps², likewise for the action), as
+    /// the paper's formula reads: noisy, jerky motion costs what it should.
+    Physical,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RewardConfig {
-    /// Weights of r1..r4 (paper: 0.1, 0.1, 0.01, 0.1).
+    /// Weights of r1..r4 (paper: 0.1, 0.1, 0.01, 0.1; [`RewardConfig::ranked`] changes them).
     pub weights: PerComponent<f32>,
     /// Components left out ("w/o r_i" ablations): `false` drops r_i from the total.
     pub use_components: PerComponent<bool>,
@@ -33,6 +45,12 @@ pub struct RewardConfig {
     /// of episodes of different lengths compare (a slow demo does not earn more by taking
     /// longer). 64 is CALVIN's annotated-episode length; 0 gives the paper's plain sum.
     pub length_normalize: f32,
+    /// Units of r3's velocities and accelerations.
+    pub smoothness: SmoothnessUnits,
+    /// **Ours**: the most r3 costs in one step (in its units; 0: no cap). In physical units a
+    /// step of heavy action noise (0.5) costs a thousand times a clean one, and a few such
+    /// episodes would set the RTG head's scale; capped, a failure under noise still ranks last.
+    pub smoothness_cap: f32,
     pub subgoals: SubgoalConfig,
     pub orb: OrbConfig,
 }
@@ -45,8 +63,37 @@ impl Default for RewardConfig {
             completion: CompletionMode::EveryStep,
             sparse_steps: 3,
             length_normalize: 64.0,
+            smoothness: SmoothnessUnits::PerStep,
+            smoothness_cap: 0.0,
             subgoals: SubgoalConfig::default(),
             orb: OrbConfig::default(),
+        }
+    }
+}
+
+impl RewardConfig {
+    /// `paper`: the defaults. `ranked` (**ours**): a dense return that ranks behaviour within a task (docs/DESIGN.md §2): r3 in
+    /// physical units, capped at 2e5 per step and weighted 5e-6 (a clean step costs ≈ 0.1, a
+    /// step under action noise 0.15 ≈ 0.65), completion weighted 1.0 so that a smooth failure
+    /// ranks below a jerky success. `reinbot bench returns --per-task 4` (eight articulated
+    /// tasks): Spearman ρ of quality vs RTG₀ 0.82 … 0.98 on seeds 0 and 1, where the paper's
+    /// defaults give −0.63 … 0.08. Not the default: on `reinbot bench two-mode` it makes return
+    /// conditioning worse (value 0.67 where the paper's reward gives 1.00); on `reinbot demo`'s
+    /// data it puts ReinboT ahead of GR-1.
+    pub fn preset(preset: reinbot_core::RewardPreset) -> Self {
+        match preset {
+            reinbot_core::RewardPreset::Paper => Self::default(),
+            reinbot_core::RewardPreset::Ranked => Self::ranked(),
+        }
+    }
+
+    /// See [`RewardConfig::preset`]'s `ranked`.
+    pub fn ranked() -> Self {
+        Self {
+            weights: [0.1, 0.1, 5e-6, 1.0],
+            smoothness: SmoothnessUnits::Physical,
+            smoothness_cap: 2e5,
+            ..Self::default()
         }
     }
 }
@@ -148,6 +195,11 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
         .map(|s| normalised(s, traj.state_mean, traj.state_std))
         .collect();
     let cams = traj.cameras.len().max(1) as f32;
+    // r3's squared first differences are scaled by rate2, its second differences by rate2².
+    let rate2 = match cfg.smoothness {
+        SmoothnessUnits::PerStep => 1.0,
+        SmoothnessUnits::Physical => traj.fps * traj.fps,
+    };
 
     let mut components = Vec::with_capacity(n);
     for t in 0..n {
@@ -201,7 +253,18 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
         } else {
             0.0
         };
-        let r3 = -sq(v.iter().copied()) - acc - da - dda;
+        let speed = sq(v.iter().copied());
+        let jerk = match cfg.smoothness {
+            // The paper's term order, so returns stay bit for bit what they were before the
+            // physical units existed.
+            SmoothnessUnits::PerStep => speed + acc + da + dda,
+            SmoothnessUnits::Physical => (speed + da) * rate2 + (acc + dda) * rate2 * rate2,
+        };
+        let r3 = -if cfg.smoothness_cap > 0.0 {
+            jerk.min(cfg.smoothness_cap)
+        } else {
+            jerk
+        };
         // r4: task completion.
         let r4 = match cfg.completion {
             CompletionMode::EveryStep => traj.success as u8 as f32,
@@ -367,6 +430,10 @@ mod tests {
                 ..Default::default()
             },
             length_normalize: 0.0,
+            smoothness: SmoothnessUnits::PerStep,
+            smoothness_cap: 0.0,
+            weights: [0.1, 0.1, 0.01, 0.1],
+            completion: CompletionMode::EveryStep,
             ..Default::default()
         }
     }
@@ -418,6 +485,46 @@ mod tests {
         // Sparse: the last 3 steps; sub-goal sparse adds the sub-goals.
         assert_eq!(r.sparse, vec![0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
         assert_eq!(r.subgoal_sparse, vec![0.0, 0.0, 1.0, 1.0, 2.0, 2.0]);
+    }
+
+    #[test]
+    fn physical_smoothness_takes_derivatives_per_second() {
+        let (states, actions, frames) = traj_data();
+        let traj = trajectory(&states, &actions, &frames, true);
+        let physical = RewardConfig {
+            smoothness: SmoothnessUnits::Physical,
+            ..cfg()
+        };
+        let r = episode_rewards(&traj, &physical);
+        // Step 1 at 10 Hz: q̇ = 1 /s, q̈ = 0, ȧ = 5 /s, no second action difference yet.
+        let want1 = -(1.0f32 + 25.0);
+        assert!(
+            (r.components[1][2] - want1).abs() < 1e-4,
+            "{}",
+            r.components[1][2]
+        );
+        // Step 2: q̇ = 0, q̈ = -10 /s², ȧ = -5 /s, ä = -100 /s² (Δ²a = -1).
+        let want2 = -(25.0f32 + 100.0 + 10_000.0);
+        assert!(
+            (r.components[2][2] - want2).abs() < 1e-2,
+            "{}",
+            r.components[2][2]
+        );
+        // A cap bounds the cost of the jerky step and leaves the smooth one alone.
+        let capped = episode_rewards(
+            &traj,
+            &RewardConfig {
+                smoothness_cap: 100.0,
+                ..physical.clone()
+            },
+        );
+        assert_eq!(capped.components[2][2], -100.0);
+        assert!((capped.components[1][2] - want1).abs() < 1e-4);
+        // The other components do not depend on the units.
+        let per_step = episode_rewards(&traj, &cfg());
+        for (a, b) in r.components.iter().zip(&per_step.components) {
+            assert_eq!((a[0], a[1], a[3]), (b[0], b[1], b[3]));
+        }
     }
 
     #[test]

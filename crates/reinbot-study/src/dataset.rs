@@ -24,10 +24,11 @@ fn bar(show: bool, stage: &str) -> ProgressBar {
     bar
 }
 
-/// Collects `recipe` into `data` and computes its rewards (default reward config), unless a
-/// rewarded dataset is already there and `force` is off. Returns `data`.
+/// Collects `recipe` into `data` and computes its rewards under `rewards`, unless a rewarded
+/// dataset is already there and `force` is off. Returns `data`.
 pub fn prepare_dataset(
     recipe: &Recipe,
+    rewards: &RewardConfig,
     data: &Path,
     force: bool,
     progress: bool,
@@ -51,7 +52,7 @@ pub fn prepare_dataset(
     );
     let b = bar(progress, "reward");
     let t = Instant::now();
-    reward_dataset(data, &RewardConfig::default(), true, 0, &|d, n| {
+    reward_dataset(data, rewards, true, 0, &|d, n| {
         b.set_length(n as u64);
         b.set_position(d as u64);
     })?;

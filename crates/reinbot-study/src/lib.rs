@@ -74,6 +74,8 @@ pub struct StudyConfig {
     /// Tasks per chain (CALVIN: 5; 1 gives single-task success rates).
     pub chain_len: usize,
     pub seed: u64,
+    /// How the dataset is rewarded (the demo: `RewardConfig::ranked`).
+    pub rewards: reinbot_reward::reward::RewardConfig,
     /// Environments stepped together in evaluation.
     pub envs: usize,
     pub execution: ChunkExecution,
@@ -93,22 +95,24 @@ pub struct StudyConfig {
 }
 
 impl Default for StudyConfig {
-    /// `reinbot demo`'s settings.
+    /// `reinbot demo`'s settings: the tiny network from proprioception and language, trained
+    /// long enough to act (on 2 cores the whole demo takes about 7 minutes after the build).
     fn default() -> Self {
         Self {
             recipe: "demo".into(),
-            preset: Preset::Small,
-            pretrain_steps: 150,
-            finetune_steps: 50,
-            batch: 8,
-            chains: 20,
+            preset: Preset::Tiny,
+            pretrain_steps: 3000,
+            finetune_steps: 1000,
+            batch: 32,
+            chains: 50,
             ep_len: 240,
             chain_len: reinbot_eval::CALVIN_CHAIN_LEN,
             seed: 0,
+            rewards: reinbot_reward::reward::RewardConfig::ranked(),
             envs: 10,
             execution: ChunkExecution::Ensemble,
             tasks: Vec::new(),
-            cameras: Vec::new(),
+            cameras: vec!["none".into()],
             force: false,
             progress: false,
             gifs: 2,
@@ -171,7 +175,13 @@ pub fn run_study(
         recipe.tasks = cfg.tasks.clone();
     }
     let tasks = recipe.tasks.clone();
-    let data = prepare_dataset(&recipe, &out.join("data"), cfg.force, cfg.progress)?;
+    let data = prepare_dataset(
+        &recipe,
+        &cfg.rewards,
+        &out.join("data"),
+        cfg.force,
+        cfg.progress,
+    )?;
     let mut results = Vec::new();
     let mut returns = figures::DatasetReturns::new(&data);
     for row in rows {
@@ -243,9 +253,17 @@ pub fn run_study(
 }
 
 /// What every row of a study shares, as its table's header line says it.
+/// The reward preset `rewards` is, or `custom`.
+fn reward_name(rewards: &reinbot_reward::reward::RewardConfig) -> String {
+    reinbot_core::RewardPreset::ALL
+        .iter()
+        .find(|p| reinbot_reward::reward::RewardConfig::preset(**p) == *rewards)
+        .map_or("custom".into(), |p| p.to_string())
+}
+
 pub(crate) fn settings(cfg: &StudyConfig) -> String {
     format!(
-        "preset `{}`, cameras {}, recipe `{}`, pre-training {} + fine-tuning {} steps at batch {}, {} chains of {}, EP_LEN {}, execution `{}`",
+        "preset `{}`, cameras {}, recipe `{}`, rewards `{}`, pre-training {} + fine-tuning {} steps at batch {}, {} chains of {}, EP_LEN {}, execution `{}`",
         cfg.preset,
         if cfg.cameras.is_empty() {
             "all".to_string()
@@ -253,6 +271,7 @@ pub(crate) fn settings(cfg: &StudyConfig) -> String {
             cfg.cameras.join(", ")
         },
         cfg.recipe,
+        reward_name(&cfg.rewards),
         cfg.pretrain_steps,
         cfg.finetune_steps,
         cfg.batch,

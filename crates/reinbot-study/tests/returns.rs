@@ -33,3 +33,46 @@ fn each_task_is_ranked_and_the_sparse_return_pays_failures_nothing() {
         assert!(r.spearman_start > 0.0, "successes rank above failures");
     }
 }
+
+/// Within every task the `ranked` dense return orders clean expert > noise 0.05 > 0.1 > 0.15 >
+/// failed with Spearman ρ ≥ 0.8, at the first step and at matched task progress (the first
+/// recorded sub-goal). The paper's weights and per-step smoothness fail it (noisier demos earn
+/// more: ρ −0.28 on open_drawer), so this can only pass with a return that ranks.
+#[test]
+fn the_ranked_dense_return_orders_behaviour_quality_within_each_task() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tasks: Vec<String> = ["open_drawer", "move_slider_left", "turn_off_led"]
+        .map(String::from)
+        .to_vec();
+    let table = rank_returns(
+        &tasks,
+        3,
+        0,
+        &RewardConfig::ranked(),
+        RewardMode::DenseFull,
+        &tmp.path().join("data"),
+    )
+    .unwrap();
+    let file =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/reward_ranked.toml");
+    let shipped: RewardConfig = toml::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+    assert_eq!(
+        shipped,
+        RewardConfig::ranked(),
+        "configs/reward_ranked.toml is the preset"
+    );
+    for r in &table {
+        eprintln!(
+            "{}: ρ start {:.2}, ρ progress {:.2}, mean RTG₀ {:?}",
+            r.task, r.spearman_start, r.spearman_progress, r.mean_start
+        );
+        assert!(r.episodes >= 12, "{}: {} episodes", r.task, r.episodes);
+        assert!(r.spearman_start >= 0.8, "{}: {}", r.task, r.spearman_start);
+        assert!(
+            r.spearman_progress >= 0.8,
+            "{}: {}",
+            r.task,
+            r.spearman_progress
+        );
+    }
+}

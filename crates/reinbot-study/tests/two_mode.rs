@@ -22,6 +22,7 @@ fn config() -> StudyConfig {
         envs: 10,
         cameras: vec!["none".into()],
         gifs: 0,
+        rewards: reinbot_reward::reward::RewardConfig::default(),
         ..StudyConfig::default()
     }
 }

@@ -256,6 +256,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 Some(d) => d,
                 None => reinbot_study::prepare_dataset(
                     &reinbot_data::collect::Recipe::load("tiny")?,
+                    &Default::default(),
                     &scratch.join("data"),
                     false,
                     false,

@@ -42,8 +42,9 @@ enum Command {
     Train(train_cmd::TrainArgs),
     /// Redraw a run's loss curves (RUN/loss.png) from its metrics.
     Plot(train_cmd::PlotArgs),
-    /// The whole pipeline on the built-in simulator: collect, reward, train ReinboT and GR-1
-    /// (small), evaluate both, print the comparison (writes runs/demo/).
+    /// The whole pipeline on the built-in simulator: collect mixed-quality data, reward it,
+    /// train ReinboT and GR-1 on it (tiny, proprio + language), evaluate both on 50 CALVIN
+    /// chains, print the comparison (about 7 minutes on 2 cores; writes runs/demo/).
     Demo(study::StudyArgs),
     /// Evaluate a policy on CALVIN-protocol chains in the built-in simulator.
     Eval(eval_cmd::EvalArgs),

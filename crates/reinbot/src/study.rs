@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use clap::Args;
-use reinbot_core::{ChunkExecution, Preset};
+use reinbot_core::{ChunkExecution, Preset, RewardPreset};
+use reinbot_reward::reward::RewardConfig;
 use reinbot_study::{Row, StudyConfig, run_seeded_study, run_study};
 
 #[derive(Args, Clone)]
@@ -16,19 +17,19 @@ pub struct StudyArgs {
     /// Data recipe: tiny, demo, articulated, two_mode, paper or a TOML file.
     #[arg(long, default_value = "demo")]
     pub recipe: String,
-    /// Model preset.
-    #[arg(long, value_enum, default_value_t = Preset::Small)]
+    /// Model preset (`small` or `paper` with cameras need CPU hours per row).
+    #[arg(long, value_enum, default_value_t = Preset::Tiny)]
     pub preset: Preset,
     /// Pre-training steps on all data.
-    #[arg(long, default_value_t = 150)]
+    #[arg(long, default_value_t = 3000)]
     pub pretrain_steps: usize,
     /// Fine-tuning steps on the annotated episodes.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 1000)]
     pub finetune_steps: usize,
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 32)]
     pub batch: usize,
     /// Evaluation chains per variant.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 50)]
     pub chains: usize,
     #[arg(long, default_value_t = 240)]
     pub ep_len: u32,
@@ -55,18 +56,23 @@ pub struct StudyArgs {
     /// Run only the rows whose name contains one of these (comma-separated, case-insensitive).
     #[arg(long, value_delimiter = ',')]
     pub rows: Vec<String>,
-    /// Cameras the networks use (comma-separated keys, or `none`: proprio + language only)
-    /// [default: both of the simulator's].
-    #[arg(long, value_delimiter = ',')]
+    /// Cameras the networks use: `none` (proprio + language; the simulator's drawer, door,
+    /// button and switch stay where they are) or comma-separated keys, e.g.
+    /// `observation.images.static,observation.images.gripper` (CPU hours per row).
+    #[arg(long, value_delimiter = ',', default_value = "none")]
     pub cameras: Vec<String>,
+    /// How the dataset is rewarded (`ranked`: physical-unit smoothness and a completion term
+    /// that ranks behaviour; `paper`: the paper's weights).
+    #[arg(long, value_enum, default_value_t = RewardPreset::Ranked)]
+    pub rewards: RewardPreset,
     /// Recollect the dataset and retrain everything.
     #[arg(long)]
     pub force: bool,
 }
 
 impl StudyArgs {
-    fn config(&self) -> StudyConfig {
-        StudyConfig {
+    fn config(&self) -> Result<StudyConfig> {
+        Ok(StudyConfig {
             recipe: self.recipe.clone(),
             preset: self.preset,
             pretrain_steps: self.pretrain_steps,
@@ -84,7 +90,8 @@ impl StudyArgs {
             progress: true,
             gifs: 2,
             command: std::env::args().collect::<Vec<_>>().join(" "),
-        }
+            rewards: RewardConfig::preset(self.rewards),
+        })
     }
 }
 
@@ -93,7 +100,7 @@ impl StudyArgs {
 pub fn study(title: &str, rows: Vec<Row>, args: &StudyArgs, default_out: &str) -> Result<()> {
     let rows = select_rows(rows, &args.rows)?;
     let out = args.out.clone().unwrap_or_else(|| default_out.into());
-    run_rows(title, &rows, &args.config(), &args.seeds, Path::new(&out))
+    run_rows(title, &rows, &args.config()?, &args.seeds, Path::new(&out))
 }
 
 /// The rows whose name contains one of `patterns` (`--rows`); an error listing every row's
@@ -170,6 +177,8 @@ impl TwoModeArgs {
             chain_len: 1,
             envs: 10,
             cameras: vec!["none".into()],
+            // The paper's reward: value conditioning 1.00 here, 0.67 under `ranked`.
+            rewards: RewardConfig::default(),
             force: self.force,
             progress: true,
             gifs: 1,
