@@ -1,8 +1,9 @@
 //! `reinbot collect`: a mixed-quality dataset from the simulator, following a recipe.
 //!
-//! A recipe (TOML) lists parts: annotated expert demos, noisy rollouts at several action-noise
-//! levels (failures kept, with their success flag), scripted systematic failures, and unlabeled play (expert-executed task
-//! chains stored without instructions, cut into episodes). Episodes are generated in
+//! A recipe (TOML) lists parts: annotated expert demos (from the home pose, and the subtasks of
+//! expert chains), noisy rollouts at several action-noise levels (failures kept, with their
+//! success flag), scripted systematic failures, and unlabeled play (expert-executed task chains
+//! stored without instructions, cut into episodes). Episodes are generated in
 //! parallel, written in a fixed order, so the same seed gives the same dataset whatever the
 //! number of workers.
 
