@@ -466,11 +466,10 @@ fn run_job(
             )])
         }
         Job::Chain { chain } => {
-            let tasks = recipe.tasks.clone();
             let sampler = ChainSampler::with_tasks(
                 recipe.seed ^ EXPERT_CHAIN_SEED,
                 env.config().variation.distractors as usize,
-                &tasks,
+                &recipe.tasks,
                 CHAIN_LEN,
             )
             .map_err(|e| DataError::Invalid(format!("recipe field `expert_chains`: {e}")))?;

@@ -195,11 +195,6 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
         .map(|s| normalised(s, traj.state_mean, traj.state_std))
         .collect();
     let cams = traj.cameras.len().max(1) as f32;
-    // r3's squared first differences are scaled by rate2, its second differences by rate2².
-    let rate2 = match cfg.smoothness {
-        SmoothnessUnits::PerStep => 1.0,
-        SmoothnessUnits::Physical => traj.fps * traj.fps,
-    };
 
     let mut components = Vec::with_capacity(n);
     for t in 0..n {
@@ -258,7 +253,11 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
             // The paper's term order, so returns stay bit for bit what they were before the
             // physical units existed.
             SmoothnessUnits::PerStep => speed + acc + da + dda,
-            SmoothnessUnits::Physical => (speed + da) * rate2 + (acc + dda) * rate2 * rate2,
+            // First differences per second (squared: × fps²), second ones per second² (× fps⁴).
+            SmoothnessUnits::Physical => {
+                let rate2 = traj.fps * traj.fps;
+                (speed + da) * rate2 + (acc + dda) * rate2 * rate2
+            }
         };
         let r3 = -if cfg.smoothness_cap > 0.0 {
             jerk.min(cfg.smoothness_cap)
