@@ -223,6 +223,14 @@ vocabulary! {
     "RTG conditioning", pub enum RtgConditioning {
         Hidden = "hidden": "the RTG decoder's hidden layer (the paper)",
         Value = "value": "also an embedding of the return-to-go: the true one in training, the predicted one when acting (ours)",
+        Outcome = "outcome": "also an embedding of the episode's outcome (1 success, 0 failure): the true one in training, the RTG head's upper-expectile success estimate when acting (ours)",
+    }
+}
+
+impl RtgConditioning {
+    /// Whether the action decoder reads a value (a return or an outcome) besides ĝ_hidden.
+    pub const fn reads_value(self) -> bool {
+        !matches!(self, RtgConditioning::Hidden)
     }
 }
 

@@ -69,7 +69,13 @@ fn bad(path: &Path, what: impl Into<String>) -> DataError {
 /// Reads `lang_annotations/auto_lang_ann.npy` (a pickled dict with `language.ann`,
 /// `language.task` and `info.indx`).
 pub fn read_annotations(path: &Path) -> Result<Vec<Annotation>, DataError> {
-    let npy = read(path)?;
+    let bytes = std::fs::read(path).map_err(crate::open_error(path))?;
+    parse_annotations(&bytes, path)
+}
+
+/// [`read_annotations`] on the file's bytes; `path` names it in errors.
+pub fn parse_annotations(bytes: &[u8], path: &Path) -> Result<Vec<Annotation>, DataError> {
+    let npy = crate::npy::parse(bytes, &path.display().to_string())?;
     let NpyData::Object(root) = npy.data else {
         return Err(bad(
             path,

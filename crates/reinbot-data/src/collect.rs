@@ -192,8 +192,64 @@ impl Recipe {
 
     pub fn from_toml(path: &Path) -> Result<Recipe, DataError> {
         let text = std::fs::read_to_string(path).map_err(crate::io_error(path))?;
-        toml::from_str(&text).map_err(|e| DataError::Invalid(format!("{}: {e}", path.display())))
+        Recipe::from_toml_str(&text, &path.display().to_string())
     }
+
+    /// A recipe from TOML text, validated; `file` names it in errors.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Recipe, DataError> {
+        let recipe: Recipe =
+            toml::from_str(text).map_err(|e| DataError::Invalid(format!("{file}: {e}")))?;
+        recipe
+            .job_count()
+            .map_err(|e| DataError::Invalid(format!("{file}: {e}")))?;
+        Ok(recipe)
+    }
+
+    /// How many collection jobs the recipe asks for (an episode each, a chain each for expert
+    /// and play chains), after checking its fields: known tasks, a valid simulator, finite
+    /// noise, and no more than [`Recipe::MAX_JOBS`] jobs (a count that would not fit in memory
+    /// is refused before any job is planned).
+    pub fn job_count(&self) -> Result<usize, DataError> {
+        self.sim.validate()?;
+        let tasks = self.task_list()?.len();
+        let finite = |v: f32| v.is_finite() && v >= 0.0;
+        if !finite(self.sloppiness) {
+            return Err(DataError::Invalid(format!(
+                "recipe field `sloppiness`: {} is not a finite number ≥ 0",
+                self.sloppiness
+            )));
+        }
+        if let Some(n) = self.noise_levels.iter().find(|n| !finite(**n)) {
+            return Err(DataError::Invalid(format!(
+                "recipe field `noise_levels`: {n} is not a finite number ≥ 0"
+            )));
+        }
+        if self.play_chains > 0 && self.play_episode_len == 0 {
+            return Err(DataError::Invalid(
+                "recipe field `play_episode_len`: must be at least 1".into(),
+            ));
+        }
+        let per_task = [
+            Some(self.expert_per_task),
+            self.noisy_per_task.checked_mul(self.noise_levels.len()),
+            self.failed_per_task.checked_mul(self.failure_modes.len()),
+        ];
+        let count = per_task
+            .into_iter()
+            .try_fold(0usize, |sum, n| sum.checked_add(n?.checked_mul(tasks)?))
+            .and_then(|n| n.checked_add(self.expert_chains))
+            .and_then(|n| n.checked_add(self.play_chains))
+            .filter(|n| *n <= Recipe::MAX_JOBS);
+        count.ok_or_else(|| {
+            DataError::Invalid(format!(
+                "the recipe asks for more than {} jobs (episodes and chains)",
+                Recipe::MAX_JOBS
+            ))
+        })
+    }
+
+    /// The most collection jobs one recipe may ask for.
+    pub const MAX_JOBS: usize = 10_000_000;
 
     pub fn task_list(&self) -> Result<Vec<Task>, DataError> {
         if self.tasks.is_empty() {
@@ -210,8 +266,9 @@ impl Recipe {
     }
 
     fn jobs(&self) -> Result<Vec<Job>, DataError> {
+        let count = self.job_count()?;
         let tasks = self.task_list()?;
-        let mut jobs = Vec::new();
+        let mut jobs = Vec::with_capacity(count);
         for t in &tasks {
             for _ in 0..self.expert_per_task {
                 jobs.push(Job::Demo {
@@ -546,7 +603,6 @@ pub fn collect(
     overwrite: bool,
     tick: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CollectSummary, DataError> {
-    recipe.sim.validate()?;
     let jobs = recipe.jobs()?;
     if jobs.is_empty() {
         return Err(DataError::Invalid("the recipe asks for no episodes".into()));

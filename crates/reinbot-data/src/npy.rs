@@ -94,15 +94,25 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Npy, DataError> {
         })
         .collect::<Result<_, _>>()?;
     let payload = &bytes[start + hlen..];
-    let n: usize = shape.iter().product();
+    // A header can claim any shape: its element count is checked against the bytes present
+    // before anything is allocated.
+    let n = shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .ok_or_else(|| {
+            bad(
+                file,
+                format!("shape {shape:?} has more elements than memory"),
+            )
+        })?;
     let need = |size: usize| -> Result<&[u8], DataError> {
-        payload.get(..n * size).ok_or_else(|| {
+        let bytes = n.checked_mul(size);
+        bytes.and_then(|b| payload.get(..b)).ok_or_else(|| {
             bad(
                 file,
                 format!(
-                    "{} bytes of data for shape {shape:?} of {descr}, expected {}",
+                    "{} bytes of data for shape {shape:?} of {descr}, expected {n} × {size}",
                     payload.len(),
-                    n * size
                 ),
             )
         })
@@ -154,23 +164,43 @@ pub fn read(path: &Path) -> Result<Npy, DataError> {
 
 /// Reads the named arrays of an `.npz` (a zip of `.npy` files).
 pub fn read_npz(path: &Path, keys: &[&str]) -> Result<Vec<Npy>, DataError> {
-    let name = path.display().to_string();
     let file = std::fs::File::open(path).map_err(crate::open_error(path))?;
+    parse_npz(file, &path.display().to_string(), keys)
+}
+
+/// The largest `.npy` member of an `.npz` that is decompressed (a zip bomb stops here).
+pub const NPZ_MEMBER_LIMIT: u64 = 256 << 20;
+
+/// [`read_npz`] on any seekable reader; `name` names it in errors.
+pub fn parse_npz<R: Read + std::io::Seek>(
+    reader: R,
+    name: &str,
+    keys: &[&str],
+) -> Result<Vec<Npy>, DataError> {
     let mut zip =
-        zip::ZipArchive::new(file).map_err(|e| bad(&name, format!("not an .npz archive: {e}")))?;
+        zip::ZipArchive::new(reader).map_err(|e| bad(name, format!("not an .npz archive: {e}")))?;
     keys.iter()
         .map(|k| {
-            let mut entry = zip
+            let entry = zip
                 .by_name(&format!("{k}.npy"))
                 .map_err(|_| DataError::Missing {
-                    file: name.clone(),
+                    file: name.to_string(),
                     what: format!("array `{k}`"),
                 })?;
             let mut bytes = Vec::new();
-            entry.read_to_end(&mut bytes).map_err(|e| DataError::Io {
-                path: name.clone(),
-                source: e,
-            })?;
+            entry
+                .take(NPZ_MEMBER_LIMIT + 1)
+                .read_to_end(&mut bytes)
+                .map_err(|e| DataError::Io {
+                    path: name.to_string(),
+                    source: e,
+                })?;
+            if bytes.len() as u64 > NPZ_MEMBER_LIMIT {
+                return Err(bad(
+                    name,
+                    format!("`{k}.npy` decompresses to more than {NPZ_MEMBER_LIMIT} bytes"),
+                ));
+            }
             parse(&bytes, &format!("{name}:{k}"))
         })
         .collect()
@@ -200,4 +230,40 @@ pub fn to_bytes(descr: &str, shape: &[usize], data: &[u8]) -> Vec<u8> {
     out.extend_from_slice(header.as_bytes());
     out.extend_from_slice(data);
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn npy_with_header(header: &str, payload: &[u8]) -> Vec<u8> {
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend((header.len() as u16).to_le_bytes());
+        out.extend(header.as_bytes());
+        out.extend(payload);
+        out
+    }
+
+    #[test]
+    fn a_shape_larger_than_memory_is_an_error_before_anything_is_allocated() {
+        // 2^32 · 2^32 · 2^32 elements wrap to 0 in a plain product, so an unchecked reader
+        // would accept an empty payload for it.
+        let huge = "{'descr': '<f8', 'fortran_order': False, 'shape': (4294967296, 4294967296, 4294967296), }";
+        let e = parse(&npy_with_header(huge, &[]), "huge.npy")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("huge.npy") && e.contains("more elements than memory"),
+            "{e}"
+        );
+        // An element count that fits but whose byte count does not.
+        let wide = format!("{{'descr': '<f8', 'shape': ({}, ), }}", usize::MAX / 4);
+        let e = parse(&npy_with_header(&wide, &[0; 16]), "wide.npy")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("16 bytes of data"), "{e}");
+        let ok = "{'descr': '<f8', 'shape': (2, ), }";
+        let arr = parse(&npy_with_header(ok, &[0; 16]), "ok.npy").unwrap();
+        assert_eq!(arr.shape, vec![2]);
+    }
 }

@@ -209,6 +209,30 @@ fn the_articulated_recipe_file_is_the_builtin_written_out() {
 }
 
 #[test]
+fn a_recipe_is_checked_before_any_job_is_planned() {
+    let demo = Recipe::builtin("demo").unwrap();
+    // 32 home-pose demos, 64 noisy, 48 failures, 12 expert and 10 play chains.
+    assert_eq!(demo.job_count().unwrap(), 166);
+    // Counts whose product does not fit, or would not fit in memory, are refused by name.
+    let text = "tasks = [\"open_drawer\"]\nnoisy_per_task = 9223372036854775807\n";
+    let e = Recipe::from_toml_str(text, "huge.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("huge.toml") && e.contains("more than 10000000 jobs"),
+        "{e}"
+    );
+    let e = Recipe::from_toml_str("sloppiness = nan\n", "nan.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("nan.toml") && e.contains("sloppiness"), "{e}");
+    let e = Recipe::from_toml_str("tasks = [\"fly\"]\n", "t.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("unknown task `fly`"), "{e}");
+}
+
+#[test]
 fn the_two_mode_recipe_holds_clean_successes_and_scripted_failures_under_one_instruction() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes/two_mode.toml");
     let mut recipe = Recipe::from_toml(&path).unwrap();

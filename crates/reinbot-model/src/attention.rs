@@ -42,7 +42,7 @@ pub struct Attention {
 
 impl AttentionConfig {
     pub fn init(&self, device: &Device) -> Attention {
-        let head_dim = self.head_dim.unwrap_or(self.width / self.heads);
+        let head_dim = self.head_dim.unwrap_or_else(|| self.width / self.heads);
         let inner = head_dim * self.heads;
         let lin = |a, b| LinearConfig::new(a, b).with_bias(self.bias).init(device);
         Attention {

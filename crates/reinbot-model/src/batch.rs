@@ -113,8 +113,12 @@ impl ReinboT {
     /// Forward pass and loss of a training batch.
     pub fn loss(&self, batch: &TrainBatch) -> Result<(Losses, TrainOutput), ModelError> {
         let obs = self.observations(batch);
-        let out = self.forward(&obs, &batch.chunks(), batch.targets.rtg.as_ref())?;
         let cfg = self.config();
+        let value = cfg
+            .rtg
+            .as_ref()
+            .and_then(|r| batch.targets.value(r.conditioning));
+        let out = self.forward(&obs, &batch.chunks(), value)?;
         Ok((reinbot_loss(cfg, &cfg.loss, &out, &batch.targets), out))
     }
 }
@@ -208,6 +212,11 @@ pub fn synthetic_batch(
                 .as_ref()
                 .map(|r| normal(vec![batch, t, r.dim]).reshape([batch, t, r.dim])),
             rtg_scale: 1.0,
+            outcome: cfg
+                .rtg
+                .as_ref()
+                .filter(|r| r.predicts_outcome())
+                .map(|_| coin(vec![batch, t]).float().reshape([batch, t, 1])),
             arm: normal(vec![batch, t, k, a]).reshape([batch, t, k, a]),
             gripper_open: coin(vec![batch, t, k]).float().reshape([batch, t, k]),
             chunk_present: Tensor::<1>::from_floats(present.as_slice(), device)

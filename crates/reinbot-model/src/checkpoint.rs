@@ -93,10 +93,15 @@ mod erased {
 pub fn load_config(dir: &Path) -> Result<ModelConfig, ModelError> {
     let path = dir.join(CONFIG);
     let text = std::fs::read_to_string(&path).map_err(|e| file_error(&path, e))?;
-    let de = &mut serde_json::Deserializer::from_str(&text);
+    parse_config(&text, &path)
+}
+
+/// A model config from `config.json` text, validated; `path` names it in errors.
+pub fn parse_config(text: &str, path: &Path) -> Result<ModelConfig, ModelError> {
+    let de = &mut serde_json::Deserializer::from_str(text);
     let cfg: ModelConfig = serde_path_to_error::deserialize(de)
-        .map_err(|e| file_error(&path, format!("field `{}`: {}", e.path(), e.inner())))?;
-    cfg.validate().map_err(|e| file_error(&path, e))?;
+        .map_err(|e| file_error(path, format!("field `{}`: {}", e.path(), e.inner())))?;
+    cfg.validate().map_err(|e| file_error(path, e))?;
     Ok(cfg)
 }
 

@@ -103,13 +103,34 @@ pub struct RtgConfig {
     /// Length of the RTG vector (1 for a scalar return, 5 for total + four components).
     pub dim: usize,
     /// What conditions the action decoder: ĝ_hidden alone (the paper), or also the return
-    /// itself (**ours**).
+    /// itself or the episode's outcome (**ours**).
     #[serde(default)]
     pub conditioning: RtgConditioning,
-    /// With `value` conditioning: the probability that a training window's return is
-    /// zeroed before it is embedded (**ours**; 0 keeps it always).
+    /// With `value` or `outcome` conditioning: the probability that a training window's value
+    /// is zeroed before it is embedded (**ours**; 0 keeps it always).
     #[serde(default)]
     pub value_dropout: f64,
+}
+
+impl RtgConfig {
+    /// Whether the RTG head also predicts the episode's outcome (after the RTG vector).
+    pub fn predicts_outcome(&self) -> bool {
+        self.conditioning == RtgConditioning::Outcome
+    }
+
+    /// Outputs of the RTG head: the RTG vector, then the outcome where it is predicted.
+    pub fn head_dim(&self) -> usize {
+        self.dim + self.predicts_outcome() as usize
+    }
+
+    /// Width of the value the action decoder embeds (0 with `hidden` conditioning).
+    pub fn value_dim(&self) -> usize {
+        match self.conditioning {
+            RtgConditioning::Hidden => 0,
+            RtgConditioning::Value => self.dim,
+            RtgConditioning::Outcome => 1,
+        }
+    }
 }
 
 /// The CVAE action decoder P_ω (ACT / GR-MG).
@@ -152,6 +173,14 @@ pub struct LossConfig {
     pub kl: f64,
     /// Smooth-L1 β of the arm loss.
     pub smooth_l1_beta: f64,
+    /// Weight of the outcome's expectile loss with `outcome` conditioning (**ours**). The
+    /// outcome is 0 or 1, so λ (sized for raw returns of order 10) would leave it untrained.
+    #[serde(default = "default_outcome_weight")]
+    pub outcome: f64,
+}
+
+fn default_outcome_weight() -> f64 {
+    1.0
 }
 
 impl Default for LossConfig {
@@ -163,9 +192,13 @@ impl Default for LossConfig {
             image: 0.1,
             kl: 1.0,
             smooth_l1_beta: 1.0,
+            outcome: default_outcome_weight(),
         }
     }
 }
+
+/// The most weights a model config may ask for (4 GB of f32), by [`ModelConfig::weight_bound`].
+pub const MAX_WEIGHTS: f64 = (1u64 << 30) as f64;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -227,6 +260,46 @@ impl ModelConfig {
         )
     }
 
+    /// An upper bound on the network's weights from its sizes alone (each block as 4·w²
+    /// attention and 2·ratio·w² MLP weights, each embedding in full), in floating point so
+    /// that absurd sizes give a large number rather than an overflow: what `validate` holds
+    /// against [`MAX_WEIGHTS`] before `init` allocates anything.
+    pub fn weight_bound(&self) -> f64 {
+        let w = |x: usize| x as f64;
+        let block = |width: usize, layers: usize, ratio: usize| {
+            w(layers) * (4.0 + 2.0 * w(ratio)) * w(width) * w(width)
+        };
+        let h = w(self.backbone.hidden);
+        let r = &self.resampler;
+        let mut total = block(
+            self.backbone.hidden,
+            self.backbone.layers,
+            self.backbone.mlp_ratio,
+        ) + block(self.vision.width, self.vision.layers, self.vision.mlp_ratio)
+            + w(r.depth) * (4.0 * w(r.heads) * w(r.head_dim) * h + 8.0 * h * h)
+            + w(r.latents) * h
+            + (w(self.text.vocab) + w(self.text.feature_dim) + w(self.text.max_words)) * h
+            + w(self.backbone.history) * h
+            + block(
+                self.cvae.width,
+                self.cvae.encoder_layers + self.cvae.decoder_layers,
+                4,
+            )
+            + (w(self.cvae.latent) + w(self.embodiment.chunk)) * w(self.cvae.width) * 4.0;
+        for c in &self.cameras {
+            total += w(c.size[0]) * w(c.size[1]) * (3.0 + w(self.vision.width));
+        }
+        if let Some(rtg) = &self.rtg {
+            total += block(rtg.width, rtg.layers, 4) + (h + w(rtg.dim)) * w(rtg.width);
+        }
+        if let Some(d) = &self.image_decoder {
+            total += block(d.width, d.layers, 4)
+                + w(d.queries) * h
+                + w(d.patch) * w(d.patch) * 3.0 * w(d.width);
+        }
+        total
+    }
+
     /// Checks what `init` would otherwise panic on, naming the field.
     pub fn validate(&self) -> Result<(), ModelError> {
         let bad = |field: &str, message: String| {
@@ -236,7 +309,7 @@ impl ModelConfig {
             })
         };
         let divides = |field: &str, width: usize, heads: usize| {
-            if heads == 0 || width % heads != 0 {
+            if width == 0 || heads == 0 || width % heads != 0 {
                 bad(
                     field,
                     format!("width {width} must be a positive multiple of heads {heads}"),
@@ -248,6 +321,39 @@ impl ModelConfig {
         divides("backbone.heads", self.backbone.hidden, self.backbone.heads)?;
         divides("vision.heads", self.vision.width, self.vision.heads)?;
         divides("cvae.heads", self.cvae.width, self.cvae.heads)?;
+        let positive = [
+            ("backbone.mlp_ratio", self.backbone.mlp_ratio),
+            ("vision.mlp_ratio", self.vision.mlp_ratio),
+            ("resampler.latents", self.resampler.latents),
+            ("resampler.heads", self.resampler.heads),
+            ("resampler.head_dim", self.resampler.head_dim),
+            ("text.vocab", self.text.vocab),
+            ("text.max_words", self.text.max_words),
+            ("text.feature_dim", self.text.feature_dim),
+            ("embodiment.state_arm_dim", self.embodiment.state_arm_dim),
+            ("embodiment.action_arm_dim", self.embodiment.action_arm_dim),
+            ("cvae.latent", self.cvae.latent),
+        ];
+        if let Some((field, _)) = positive.iter().find(|(_, v)| *v == 0) {
+            return bad(field, "must be at least 1".into());
+        }
+        if !(0.0..1.0).contains(&self.backbone.dropout) {
+            return bad(
+                "backbone.dropout",
+                format!("{} must lie in [0, 1)", self.backbone.dropout),
+            );
+        }
+        // A config comes from a file: its sizes are bounded before `init` allocates them.
+        let weights = self.weight_bound();
+        if !(weights <= MAX_WEIGHTS) {
+            return bad(
+                "backbone / vision / text sizes",
+                format!(
+                    "the network would hold up to {weights:.3e} weights, more than the \
+                     {MAX_WEIGHTS:.3e} a config may ask for"
+                ),
+            );
+        }
         if let Some(r) = &self.rtg {
             divides("rtg.heads", r.width, r.heads)?;
             if r.dim == 0 {

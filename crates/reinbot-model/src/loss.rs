@@ -1,10 +1,10 @@
 //! ReinboT's training loss (paper Eq. 11, docs/DESIGN.md §3):
 //! L = λ·L_RTG + L_arm + w_g·L_gripper + w_i·L_image + β·KL, each term a mean over the steps
-//! (and chunk entries) that exist.
+//! (and chunk entries) that exist; with `outcome` conditioning also w_o·L_outcome.
 
 use burn::prelude::*;
 
-use crate::config::{LossConfig, ModelConfig};
+use crate::config::{LossConfig, ModelConfig, RtgConditioning};
 use crate::model::TrainOutput;
 use crate::vision::patchify;
 
@@ -19,6 +19,8 @@ pub struct Targets {
     /// scale (the expectile loss times `rtg_scale²`), so that λ means what it means in the
     /// paper whatever the network's output scale.
     pub rtg_scale: f64,
+    /// [b, t, 1]: 1 where the step's episode succeeds (`outcome` conditioning only).
+    pub outcome: Option<Tensor<3>>,
     /// [b, t, k, arm] normalised.
     pub arm: Tensor<4>,
     /// [b, t, k] in {0, 1}: gripper open.
@@ -33,6 +35,17 @@ pub struct Targets {
     pub action_weight: Option<Tensor<2>>,
 }
 
+impl Targets {
+    /// The true value that `conditioning` feeds the action decoder in training.
+    pub fn value(&self, conditioning: RtgConditioning) -> Option<&Tensor<3>> {
+        match conditioning {
+            RtgConditioning::Hidden => None,
+            RtgConditioning::Value => self.rtg.as_ref(),
+            RtgConditioning::Outcome => self.outcome.as_ref(),
+        }
+    }
+}
+
 /// The total and each term, as scalars [1].
 #[derive(Debug, Clone)]
 pub struct Losses {
@@ -41,6 +54,8 @@ pub struct Losses {
     pub rtg: Option<Tensor<1>>,
     /// λ, to log λ·L_RTG beside the action loss.
     pub rtg_weight: f64,
+    /// The outcome's expectile loss (`outcome` conditioning).
+    pub outcome: Option<Tensor<1>>,
     pub arm: Tensor<1>,
     pub gripper: Tensor<1>,
     pub image: Option<Tensor<1>>,
@@ -56,6 +71,9 @@ impl Losses {
             let r = v(r);
             out.push(("rtg", r));
             out.push(("rtg_weighted", r * self.rtg_weight as f32));
+        }
+        if let Some(o) = &self.outcome {
+            out.push(("outcome", v(o)));
         }
         out.push(("arm", v(&self.arm)));
         out.push(("gripper", v(&self.gripper)));
@@ -154,6 +172,17 @@ pub fn reinbot_loss(
         _ => None,
     };
 
+    let outcome = match (
+        out.rtg.as_ref().and_then(|r| r.outcome.as_ref()),
+        &y.outcome,
+    ) {
+        (Some(pred), Some(target)) => Some(masked_mean(
+            expectile(pred.clone(), target.clone(), loss.expectile),
+            valid.clone().reshape([b, t, 1]),
+        )),
+        _ => None,
+    };
+
     let image = cfg.image_decoder.as_ref().and_then(|dec| {
         if out.images.is_empty() {
             return None;
@@ -179,6 +208,9 @@ pub fn reinbot_loss(
     if let Some(r) = &rtg {
         total = total + r.clone() * loss.rtg;
     }
+    if let Some(o) = &outcome {
+        total = total + o.clone() * loss.outcome;
+    }
     if let Some(i) = &image {
         total = total + i.clone() * loss.image;
     }
@@ -186,6 +218,7 @@ pub fn reinbot_loss(
         total,
         rtg,
         rtg_weight: loss.rtg,
+        outcome,
         arm,
         gripper,
         image,

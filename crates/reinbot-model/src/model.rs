@@ -92,10 +92,7 @@ impl ModelConfig {
         self.validate()?;
         let h = self.backbone.hidden;
         let rtg_width = self.rtg.as_ref().map_or(0, |r| r.width);
-        let value = self
-            .rtg
-            .as_ref()
-            .filter(|r| r.conditioning == RtgConditioning::Value);
+        let value = self.rtg.as_ref().filter(|r| r.conditioning.reads_value());
         let value_width = value.map_or(0, |r| r.width);
         Ok(ReinboT {
             text: TextEncoder::new(&self.text, h, device),
@@ -116,7 +113,7 @@ impl ModelConfig {
                 .map(|d| normal_param([1, 1, d.queries * self.cameras.len(), h], 0.02, device)),
             backbone: self.backbone.init(device),
             rtg_decoder: self.rtg.as_ref().map(|r| RtgDecoder::new(r, h, device)),
-            rtg_value: value.map(|r| LinearConfig::new(r.dim, r.width).init(device)),
+            rtg_value: value.map(|r| LinearConfig::new(r.value_dim(), r.width).init(device)),
             action_decoder: ActionDecoder::new(
                 &self.cvae,
                 h + rtg_width + value_width,
@@ -251,11 +248,12 @@ impl ReinboT {
         Ok((out, rtg, action))
     }
 
-    /// `value` conditioning in training: the true return-to-go of each step (normalised as
-    /// the RTG target is), zeroed for a window with probability `value_dropout`.
-    fn training_value(&self, rtg_target: Option<&Tensor<3>>) -> Option<Tensor<3>> {
+    /// `value` or `outcome` conditioning in training: the true value of each step (the
+    /// return-to-go normalised as the RTG target is, or the episode's outcome), zeroed for a
+    /// window with probability `value_dropout`.
+    fn training_value(&self, value_target: Option<&Tensor<3>>) -> Option<Tensor<3>> {
         let cfg = self.config.rtg.as_ref()?;
-        let target = rtg_target.filter(|_| self.rtg_value.is_some())?.clone();
+        let target = value_target.filter(|_| self.rtg_value.is_some())?.clone();
         if cfg.value_dropout <= 0.0 {
             return Some(target);
         }
@@ -268,22 +266,34 @@ impl ReinboT {
         Some(target * keep.expand([b, t, d]))
     }
 
+    /// What `value` / `outcome` conditioning reads when no true value is given: the RTG
+    /// head's own prediction, detached so that the action loss does not move it.
+    fn predicted_value(&self, rtg: Option<&RtgPrediction>) -> Option<Tensor<3>> {
+        let cfg = self.config.rtg.as_ref()?;
+        let r = rtg?;
+        match cfg.conditioning {
+            RtgConditioning::Hidden => None,
+            RtgConditioning::Value => Some(r.rtg.clone().detach()),
+            RtgConditioning::Outcome => r.outcome.clone().map(|o| o.detach()),
+        }
+    }
+
     /// The training forward pass: every head at every step. `chunks` are the true action chunks
-    /// for all steps, flattened `[b·t, k, …]`, read by the CVAE encoder; `rtg_target` [b, t,
-    /// rtg dim] is the true return-to-go that `value` conditioning feeds the action decoder
-    /// (`None`: the predicted one).
+    /// for all steps, flattened `[b·t, k, …]`, read by the CVAE encoder; `value_target` [b, t,
+    /// value dim] is the true value that `value` / `outcome` conditioning feeds the action
+    /// decoder ([`crate::loss::Targets::value`]; `None`: the predicted one).
     pub fn forward(
         &self,
         obs: &Observations,
         chunks: &ActionChunk,
-        rtg_target: Option<&Tensor<3>>,
+        value_target: Option<&Tensor<3>>,
     ) -> Result<TrainOutput, ModelError> {
         let layout = self.config.layout();
         let (out, rtg, action) = self.backbone_and_rtg(obs, &layout)?;
-        let value = match rtg_target {
-            Some(_) => self.training_value(rtg_target),
-            // Without a target, `value` conditioning reads the prediction, as when acting.
-            None => rtg.as_ref().map(|r| r.rtg.clone().detach()),
+        let value = match value_target {
+            Some(_) => self.training_value(value_target),
+            // Without a target, conditioning reads the prediction, as when acting.
+            None => self.predicted_value(rtg.as_ref()),
         };
         let condition = self.condition(action, rtg.as_ref(), value);
         let [b, t, _, h] = out.dims();
@@ -320,9 +330,10 @@ impl ReinboT {
         self.act_with_return(obs, None)
     }
 
-    /// [`ReinboT::act`] with the return that `value` conditioning reads given ([b, t, rtg
-    /// dim], normalised as the RTG target) instead of predicted: for analysis and for
-    /// steering a policy towards a chosen return. `None` is `act`.
+    /// [`ReinboT::act`] with the value that `value` / `outcome` conditioning reads given ([b,
+    /// t, value dim]: the return normalised as the RTG target, or the outcome) instead of
+    /// predicted: for analysis and for steering a policy towards a chosen return. `None` is
+    /// `act`.
     pub fn act_with_return(
         &self,
         obs: &Observations,
@@ -330,7 +341,7 @@ impl ReinboT {
     ) -> Result<Act, ModelError> {
         let layout = self.config.layout().without_image_queries();
         let (out, predicted, action) = self.backbone_and_rtg(obs, &layout)?;
-        let value = rtg.or_else(|| predicted.as_ref().map(|r| r.rtg.clone().detach()));
+        let value = rtg.or_else(|| self.predicted_value(predicted.as_ref()));
         let condition = self.condition(action, predicted.as_ref(), value);
         let [b, t, _, _] = out.dims();
         let width = condition.dims()[2];

@@ -1,6 +1,7 @@
 //! The RTG decoder P_φ (paper Eq. 8, GR-MG's progress decoder): blocks over the sequence of
 //! [RTG] outputs, causal in time, then a head to the RTG vector. Its last hidden layer ĝ_hidden
-//! conditions the action decoder (Eq. 9-10).
+//! conditions the action decoder (Eq. 9-10). With `outcome` conditioning the head also
+//! predicts the episode's outcome, one more output after the RTG vector.
 
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
@@ -13,6 +14,9 @@ pub struct RtgDecoder {
     embed: Linear,
     blocks: Stack,
     head: Linear,
+    /// Length of the RTG vector; the head's outputs past it are the outcome.
+    #[module(skip)]
+    dim: usize,
 }
 
 /// ĝ and the hidden layer that produced it.
@@ -20,6 +24,8 @@ pub struct RtgDecoder {
 pub struct RtgPrediction {
     /// [b, t, rtg dim]
     pub rtg: Tensor<3>,
+    /// [b, t, 1], the outcome's upper expectile (`outcome` conditioning only).
+    pub outcome: Option<Tensor<3>>,
     /// [b, t, width]
     pub hidden: Tensor<3>,
 }
@@ -33,7 +39,8 @@ impl RtgDecoder {
                 &BlockConfig::new(cfg.width, cfg.heads).with_activation(Activation::Gelu),
                 device,
             ),
-            head: LinearConfig::new(cfg.width, cfg.dim).init(device),
+            head: LinearConfig::new(cfg.width, cfg.head_dim()).init(device),
+            dim: cfg.dim,
         }
     }
 
@@ -47,8 +54,13 @@ impl RtgDecoder {
         let hidden = self
             .blocks
             .forward(self.embed.forward(rtg_tokens), Some(blocked));
+        let out = self.head.forward(hidden.clone());
+        let outputs = out.dims()[2];
+        let outcome =
+            (outputs > self.dim).then(|| out.clone().slice([0..b, 0..t, self.dim..outputs]));
         RtgPrediction {
-            rtg: self.head.forward(hidden.clone()),
+            rtg: out.slice([0..b, 0..t, 0..self.dim]),
+            outcome,
             hidden,
         }
     }

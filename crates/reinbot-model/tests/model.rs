@@ -326,22 +326,32 @@ fn the_rtg_loss_is_reported_on_the_raw_return_scale() {
 }
 
 #[test]
-fn value_conditioning_reads_the_true_return_in_training_and_the_predicted_one_when_acting() {
-    let value = |mut cfg: ModelConfig| {
-        cfg.rtg.as_mut().unwrap().conditioning = reinbot_model::config::RtgConditioning::Value;
-        cfg
-    };
+fn value_and_outcome_conditioning_read_the_true_value_in_training_and_the_predicted_one_when_acting()
+ {
+    use reinbot_model::config::RtgConditioning;
     let arm_of = |a: &reinbot_model::Act| a.arm.clone();
     let max_diff = |a: Tensor<3>, b: Tensor<3>| (a - b).abs().max().into_scalar::<f32>();
     let device = Device::flex();
-    for (cfg, reads_value) in [(tiny(), false), (value(tiny()), true)] {
+    for &conditioning in RtgConditioning::ALL {
+        let mut cfg = tiny();
+        cfg.rtg.as_mut().unwrap().conditioning = conditioning;
+        let (reads_value, outcome) = (
+            conditioning.reads_value(),
+            conditioning == RtgConditioning::Outcome,
+        );
         device.seed(5);
         let net = cfg.init(&device).unwrap();
         assert_eq!(net.rtg_value.is_some(), reads_value);
         let batch = synthetic_batch(&cfg, 2, 1, &device);
+        assert_eq!(batch.targets.outcome.is_some(), outcome);
         let obs = net.observations(&batch);
-        // Training: the decoder reads the true return (`value`) or ignores it (`hidden`).
-        let target = batch.targets.rtg.clone().unwrap();
+        // Training: the decoder reads the true value (`value`, `outcome`) or ignores it.
+        let target = batch
+            .targets
+            .value(conditioning)
+            .or(batch.targets.rtg.as_ref())
+            .unwrap()
+            .clone();
         let a = net.forward(&obs, &batch.chunks(), Some(&target)).unwrap();
         let b = net
             .forward(&obs, &batch.chunks(), Some(&(target.clone() * 3.0 + 1.0)))
@@ -350,22 +360,67 @@ fn value_conditioning_reads_the_true_return_in_training_and_the_predicted_one_wh
         assert_eq!(
             moved > 1e-6,
             reads_value,
-            "training actions moved by {moved}"
+            "{conditioning}: training actions moved by {moved}"
         );
-        // Acting: no return is given; `act` is the decoder on the predicted return.
+        // The head predicts the RTG vector, and the outcome only where it is read.
+        let rtg = a.rtg.as_ref().unwrap();
+        assert_eq!(rtg.rtg.dims()[2], cfg.rtg.as_ref().unwrap().dim);
+        assert_eq!(
+            rtg.outcome.as_ref().map(|o| o.dims()),
+            outcome.then_some([2, cfg.backbone.history, 1])
+        );
+        let (losses, _) = net.loss(&batch).unwrap();
+        assert_eq!(losses.outcome.is_some(), outcome);
+        // Acting: no value is given; `act` is the decoder on the predicted one.
         let acted = net.act(&obs).unwrap();
         let predicted = net
             .forward(&obs, &batch.chunks(), None)
             .unwrap()
             .rtg
-            .unwrap()
-            .rtg;
+            .unwrap();
+        let predicted = predicted.outcome.unwrap_or(predicted.rtg);
         let given = net.act_with_return(&obs, Some(predicted.clone())).unwrap();
         assert!(max_diff(arm_of(&acted), arm_of(&given)) < 1e-5);
         let steered = net
             .act_with_return(&obs, Some(predicted * 0.0 + 2.0))
             .unwrap();
         let moved = max_diff(arm_of(&acted), arm_of(&steered));
-        assert_eq!(moved > 1e-6, reads_value, "acting actions moved by {moved}");
+        assert_eq!(
+            moved > 1e-6,
+            reads_value,
+            "{conditioning}: acting actions moved by {moved}"
+        );
     }
+}
+
+#[test]
+fn a_config_that_init_would_panic_or_run_out_of_memory_on_is_refused_by_name() {
+    use reinbot_model::config::MAX_WEIGHTS;
+    for p in reinbot_model::Preset::ALL {
+        let cfg = ModelConfig::for_preset(*p);
+        cfg.validate().unwrap();
+        assert!(
+            cfg.weight_bound() < MAX_WEIGHTS / 4.0,
+            "{p}: {}",
+            cfg.weight_bound()
+        );
+    }
+    let field_of = |cfg: &ModelConfig| match cfg.validate() {
+        Err(reinbot_model::ModelError::Config { field, .. }) => field,
+        other => panic!("expected a config error, got {other:?}"),
+    };
+    // Found by the `checkpoint` fuzz target: zero resampler heads divided by zero in `init`.
+    let mut cfg = tiny();
+    cfg.resampler.heads = 0;
+    assert_eq!(field_of(&cfg), "resampler.heads");
+    let mut cfg = tiny();
+    cfg.backbone.hidden = 0;
+    assert_eq!(field_of(&cfg), "backbone.heads");
+    let mut cfg = tiny();
+    cfg.backbone.hidden = 1 << 20;
+    cfg.backbone.heads = 1;
+    assert_eq!(field_of(&cfg), "backbone / vision / text sizes");
+    let mut cfg = tiny();
+    cfg.text.vocab = usize::MAX;
+    assert_eq!(field_of(&cfg), "backbone / vision / text sizes");
 }

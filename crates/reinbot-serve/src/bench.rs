@@ -28,8 +28,12 @@ pub struct LatencyBench {
     pub p50_over_in_process: f64,
 }
 
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+/// The `q` quantile of `v` (sorted in place; NaN when empty).
+pub(crate) fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 

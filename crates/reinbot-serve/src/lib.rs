@@ -6,7 +6,9 @@
 
 pub mod bench;
 pub mod numpy;
+pub mod request;
 pub mod server;
+pub mod soak;
 
 pub use server::{KeyMap, ServeConfig, Server, default_keys};
 

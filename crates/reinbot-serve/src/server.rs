@@ -23,7 +23,8 @@ use tungstenite::protocol::frame::coding::CloseCode;
 use tungstenite::{Message, WebSocket};
 
 use crate::ServeError;
-use crate::numpy::{decode_array, encode_f32, field, pack, unpack};
+use crate::numpy::{encode_f32, pack};
+use crate::request::decode_request;
 
 /// Which request fields feed the model.
 #[derive(Debug, Clone)]
@@ -288,66 +289,14 @@ fn respond(
     prompt: &mut Option<String>,
 ) -> Result<Vec<u8>, String> {
     let start = Instant::now();
-    let obs = unpack(bytes)?;
-    if !matches!(obs, Value::Map(_)) {
-        return Err("the request must be a msgpack map of observations".into());
+    let obs = decode_request(bytes, &shared.keys, shared.net.config())?;
+    if obs.reset || prompt.as_deref() != Some(obs.prompt.as_str()) {
+        policy.reset_slot(0, &obs.prompt);
+        *prompt = Some(obs.prompt.clone());
     }
-    let keys = &shared.keys;
-    let cfg = shared.net.config();
-    let mut images = Vec::new();
-    for (c, key) in keys.cameras.iter().enumerate() {
-        let v = field(&obs, key)
-            .ok_or_else(|| format!("missing key `{key}` (camera {})", cfg.cameras[c].key))?;
-        let a = decode_array(v, key)?;
-        let [h, w] = cfg.cameras[c].size;
-        let hwc = a.shape == [h, w, 3];
-        let chw = a.shape == [3, h, w];
-        if !hwc && !chw {
-            return Err(format!(
-                "`{key}` has shape {:?}; the model expects [{h}, {w}, 3] (or [3, {h}, {w}])",
-                a.shape
-            ));
-        }
-        let scale = if a.dtype.ends_with("u1") { 1.0 } else { 255.0 };
-        let mut data = vec![0u8; h * w * 3];
-        for y in 0..h {
-            for x in 0..w {
-                for ch in 0..3 {
-                    let v = if hwc {
-                        a.values[(y * w + x) * 3 + ch]
-                    } else {
-                        a.values[(ch * h + y) * w + x]
-                    };
-                    data[(y * w + x) * 3 + ch] = (v * scale).round().clamp(0.0, 255.0) as u8;
-                }
-            }
-        }
-        images.push(Image {
-            width: w as u32,
-            height: h as u32,
-            data,
-        });
-    }
-    let state = decode_array(
-        field(&obs, &keys.state).ok_or_else(|| format!("missing key `{}`", keys.state))?,
-        &keys.state,
-    )?;
-    if state.values.iter().any(|v| !v.is_finite()) {
-        return Err(format!("`{}` holds a non-finite value", keys.state));
-    }
-    let text = match field(&obs, &keys.prompt) {
-        Some(Value::String(s)) => s.as_str().unwrap_or("").to_string(),
-        Some(_) => return Err(format!("`{}` must be a string", keys.prompt)),
-        None => String::new(),
-    };
-    let reset = matches!(field(&obs, "reset"), Some(Value::Boolean(true)));
-    if reset || prompt.as_deref() != Some(text.as_str()) {
-        policy.reset_slot(0, &text);
-        *prompt = Some(text);
-    }
-    let refs: Vec<&Image> = images.iter().collect();
+    let refs: Vec<&Image> = obs.images.iter().collect();
     policy
-        .observe(&[0], &[refs], &[&state.values])
+        .observe(&[0], &[refs], &[&obs.state])
         .map_err(|e| e.to_string())?;
     let chunk = policy.plan(&[0]).map_err(|e| e.to_string())?.remove(0);
     let dim = shared.processor.action_dim;

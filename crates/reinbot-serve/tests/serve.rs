@@ -165,3 +165,13 @@ fn an_api_key_is_required_when_set() {
     assert!(matches!(ws.read().unwrap(), Message::Binary(_)));
     stop.store(true, Ordering::SeqCst);
 }
+
+#[test]
+fn a_soak_of_valid_and_malformed_requests_answers_every_valid_one() {
+    // CI-sized: the full soak (8 × 2000) is `reinbot bench soak`.
+    let r = reinbot_serve::soak::soak(reinbot_model::Preset::Tiny, 3, 60, 3).unwrap();
+    assert_eq!(r.wrong_replies, 0, "{r:?}");
+    assert_eq!(r.valid_answered, r.valid_sent);
+    assert_eq!(r.malformed_refused, r.malformed_sent);
+    assert!(r.malformed_sent > 20 && r.valid_sent > 100, "{r:?}");
+}

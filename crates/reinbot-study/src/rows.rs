@@ -1,6 +1,6 @@
 //! The rows of the studies: which variant, return and ablation each trains.
 
-use reinbot_core::{RewardComponent, RewardMode, RtgConditioning, Variant};
+use reinbot_core::{RewardComponent, RewardMode, RtgConditioning, Source, Variant};
 
 /// One row of a study.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,6 +16,9 @@ pub struct Row {
     pub expectile: Option<f64>,
     /// What conditions the action decoder (the paper's `hidden` by default).
     pub conditioning: RtgConditioning,
+    /// Pre-training on these sources only (empty: all data). A diagnostic, not a method: it
+    /// needs labels of quality that the methods do not get.
+    pub sources: Vec<Source>,
 }
 
 impl Row {
@@ -29,6 +32,7 @@ impl Row {
             annotated_only: false,
             expectile: None,
             conditioning: RtgConditioning::Hidden,
+            sources: Vec::new(),
         }
     }
 }
@@ -54,6 +58,10 @@ pub fn table1_rows() -> Vec<Row> {
             ..Row::new("GR-1 (annotated data)", Variant::Gr1, DenseFull)
         },
         Row::new("GR-1 (all data)", Variant::Gr1, DenseFull),
+        Row {
+            sources: vec![Source::Expert, Source::Play],
+            ..Row::new("GR-1 (oracle: expert + play data)", Variant::Gr1, DenseFull)
+        },
         Row::new("RWR (sparse)", Variant::Rwr, Sparse),
         Row::new("RWR (sub-goal sparse)", Variant::Rwr, SubgoalSparse),
         Row::new("RWR (dense)", Variant::Rwr, DenseSingle),
@@ -64,6 +72,18 @@ pub fn table1_rows() -> Vec<Row> {
         Row {
             conditioning: RtgConditioning::Value,
             ..Row::new("ReinboT (dense, full, value)", Variant::Reinbot, DenseFull)
+        },
+        Row {
+            conditioning: RtgConditioning::Value,
+            ..Row::new("ReinboT (sparse, value)", Variant::Reinbot, Sparse)
+        },
+        Row {
+            conditioning: RtgConditioning::Outcome,
+            ..Row::new(
+                "ReinboT (dense, full, outcome)",
+                Variant::Reinbot,
+                DenseFull,
+            )
         },
     ]
 }
@@ -157,7 +177,8 @@ mod tests {
             [
                 "GR-1 (all data)",
                 "ReinboT (dense, full)",
-                "ReinboT (dense, full, value)"
+                "ReinboT (dense, full, value)",
+                "ReinboT (dense, full, outcome)"
             ]
         );
         let table2: Vec<String> = table2_rows().into_iter().map(|r| r.name).collect();

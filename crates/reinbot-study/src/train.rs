@@ -30,6 +30,7 @@ fn stage_config(
     if let Some(r) = t.model.rtg.as_mut() {
         r.conditioning = row.conditioning;
     }
+    t.data.sources = row.sources.clone();
     t.stage = stage;
     t.seed = cfg.seed;
     t.optim.batch = cfg.batch;

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use reinbot_core::vocab::{
-    CameraRole, PerComponent, Preset, RewardComponent, RewardMode, RtgScale, RwrWeighting,
+    CameraRole, PerComponent, Preset, RewardComponent, RewardMode, RtgScale, RwrWeighting, Source,
 };
 pub use reinbot_core::{Stage, Variant};
 use reinbot_model::{ModelConfig, PresetSpec};
@@ -53,6 +53,10 @@ pub struct DataConfig {
     /// What the RTG targets are divided by (L_RTG is on the raw scale either way).
     #[serde(default)]
     pub rtg_scale: RtgScale,
+    /// The sources of the episodes that go in (empty: every source). An oracle filter for
+    /// diagnosis: with `[expert, play]`, imitation learns from the good data only.
+    #[serde(default)]
+    pub sources: Vec<Source>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -117,6 +121,7 @@ impl TrainConfig {
                 state_gripper: 11,
                 action_gripper: 4,
                 rtg_scale: RtgScale::default(),
+                sources: Vec::new(),
             },
             model,
             optim: OptimConfig {
@@ -225,12 +230,17 @@ impl TrainConfig {
 
     pub fn from_toml(path: &Path) -> Result<Self, TrainError> {
         let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-        let de = toml::Deserializer::parse(&text).map_err(|e| TrainError::Config {
-            path: path.display().to_string(),
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// A run config from TOML text; `file` names it in errors.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, TrainError> {
+        let de = toml::Deserializer::parse(text).map_err(|e| TrainError::Config {
+            path: file.to_string(),
             message: e.to_string(),
         })?;
         serde_path_to_error::deserialize(de).map_err(|e| TrainError::Config {
-            path: path.display().to_string(),
+            path: file.to_string(),
             message: format!("field `{}`: {}", e.path(), e.inner()),
         })
     }

@@ -51,6 +51,8 @@ struct Sample {
     future: Vec<Vec<f32>>,
     future_present: Vec<f32>,
     rtg: Vec<f32>,
+    /// Per history slot: 1 where the slot's episode succeeds (0 at padding).
+    outcome: Vec<f32>,
     returns: Vec<f32>,
 }
 
@@ -81,8 +83,10 @@ impl TrainData {
         // Fine-tuning keeps the language-annotated episodes only.
         let keep: Vec<bool> = (0..n)
             .map(|i| {
-                cfg.stage == Stage::Pretrain
-                    || ds.episodes()[i].tasks.iter().any(|t| !t.trim().is_empty())
+                let stage = cfg.stage == Stage::Pretrain
+                    || ds.episodes()[i].tasks.iter().any(|t| !t.trim().is_empty());
+                let sources = &cfg.data.sources;
+                stage && (sources.is_empty() || sources.contains(&ds.episode_meta(i).source))
             })
             .collect();
         let mut eps: Vec<usize> = (0..n).filter(|&i| keep[i]).collect();
@@ -286,6 +290,11 @@ impl TrainData {
                 .map(|f| f.is_some() as i32 as f32)
                 .collect(),
             rtg,
+            outcome: w
+                .history
+                .iter()
+                .map(|s| (s.is_some() && w.episode.meta.success) as u8 as f32)
+                .collect(),
             returns,
         })
     }
@@ -388,6 +397,12 @@ impl TrainData {
             (Some(r), Variant::Reinbot) => Some(f3(cat(&|s| &s.rtg), [b, t, r.dim])),
             _ => None,
         };
+        let outcome = match (&m.rtg, self.cfg.variant) {
+            (Some(r), Variant::Reinbot) if r.predicts_outcome() => {
+                Some(f3(cat(&|s| &s.outcome), [b, t, 1]))
+            }
+            _ => None,
+        };
         let action_weight = match self.cfg.variant {
             Variant::Rwr => Some(f2(
                 rwr_weights(&cat(&|s| &s.returns), &valid, self.cfg.rwr_weighting),
@@ -419,6 +434,7 @@ impl TrainData {
                     valid: f2(valid, [b, t]),
                     rtg,
                     rtg_scale: self.processor.rtg_scale as f64,
+                    outcome,
                     arm: Tensor::<1>::from_data(
                         TensorData::new(cat(&|s| &s.arm), [b * t * k * aa]),
                         device,

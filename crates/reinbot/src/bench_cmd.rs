@@ -87,6 +87,21 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// A soak of `reinbot serve` on loopback: clients at once, each sending requests of which
+    /// one in `--malformed-every` is malformed; every valid one must be answered. Prints the
+    /// valid requests' p50 / p99 latency and resident memory before and after.
+    Soak {
+        #[arg(long, value_enum, default_value = "tiny")]
+        preset: Preset,
+        #[arg(long, default_value_t = 8)]
+        clients: usize,
+        #[arg(long, default_value_t = 2000)]
+        requests: usize,
+        #[arg(long, default_value_t = 4)]
+        malformed_every: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Round-trip latency of `reinbot serve` on loopback (p50 / p99) for 1 and N clients,
     /// against the same policy called in-process.
     Serve {
@@ -296,6 +311,44 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                         &serde_json::json!({"unit": "samples/s", "threads": rayon::current_num_threads(), "results": rows})
                     )?
                 );
+            }
+            Ok(())
+        }
+        BenchCommand::Soak {
+            preset,
+            clients,
+            requests,
+            malformed_every,
+            json,
+        } => {
+            let r = reinbot_serve::soak::soak(preset, clients.max(1), requests, malformed_every)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "{} clients × {} requests ({}, one in {malformed_every} malformed) in {:.1} s\n\
+                     valid: {} sent, {} answered; malformed: {} sent, {} refused; wrong replies: {}\n\
+                     valid latency p50 {:.2} ms, p99 {:.2} ms ({:.2}× p50)\n\
+                     resident memory {:.1} MB after warm-up, {:.1} MB halfway, {:.1} MB at the end",
+                    r.clients,
+                    r.requests_per_client,
+                    r.preset,
+                    r.seconds,
+                    r.valid_sent,
+                    r.valid_answered,
+                    r.malformed_sent,
+                    r.malformed_refused,
+                    r.wrong_replies,
+                    r.p50_ms,
+                    r.p99_ms,
+                    r.p99_over_p50,
+                    r.rss_start_mb,
+                    r.rss_mid_mb,
+                    r.rss_end_mb
+                );
+            }
+            if r.wrong_replies > 0 || r.valid_answered != r.valid_sent {
+                anyhow::bail!("{} requests got the wrong reply", r.wrong_replies);
             }
             Ok(())
         }

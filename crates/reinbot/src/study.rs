@@ -53,9 +53,10 @@ pub struct StudyArgs {
     /// all 27). Chains of five need at least five task categories.
     #[arg(long, value_delimiter = ',')]
     pub tasks: Vec<String>,
-    /// Run only the rows whose name contains one of these (comma-separated, case-insensitive).
-    #[arg(long, value_delimiter = ',')]
-    pub rows: Vec<String>,
+    /// Run only the rows whose name contains one of these (case-insensitive), separated by
+    /// commas, or by semicolons where a pattern holds a comma: `--rows "GR-1 (all;(dense, full)"`.
+    #[arg(long)]
+    pub rows: Option<String>,
     /// Cameras the networks use: `none` (proprio + language; the simulator's drawer, door,
     /// button and switch stay where they are) or comma-separated keys, e.g.
     /// `observation.images.static,observation.images.gripper` (CPU hours per row).
@@ -105,14 +106,25 @@ pub fn study(title: &str, rows: Vec<Row>, args: &StudyArgs, default_out: &str) -
 
 /// The rows whose name contains one of `patterns` (`--rows`); an error listing every row's
 /// name when none does.
-pub fn select_rows(rows: Vec<Row>, patterns: &[String]) -> Result<Vec<Row>> {
+pub fn select_rows(rows: Vec<Row>, patterns: &Option<String>) -> Result<Vec<Row>> {
+    let patterns = row_patterns(patterns.as_deref().unwrap_or(""));
     let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
-    reinbot_study::rows::select(rows, patterns).ok_or_else(|| {
+    reinbot_study::rows::select(rows, &patterns).ok_or_else(|| {
         anyhow::anyhow!(
             "--rows {patterns:?} matches none of the rows: {}",
             names.join("; ")
         )
     })
+}
+
+/// `--rows`' patterns: split on semicolons when there are any, else on commas.
+fn row_patterns(arg: &str) -> Vec<String> {
+    let separator = if arg.contains(';') { ';' } else { ',' };
+    arg.split(separator)
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .map(String::from)
+        .collect()
 }
 
 /// Runs `rows` under `cfg`, once or once per seed, and prints the table.
@@ -156,9 +168,10 @@ pub struct TwoModeArgs {
     /// Evaluation episodes per row and seed.
     #[arg(long, default_value_t = 40)]
     pub episodes: usize,
-    /// Run only the rows whose name contains one of these (comma-separated, case-insensitive).
-    #[arg(long, value_delimiter = ',')]
-    pub rows: Vec<String>,
+    /// Run only the rows whose name contains one of these (case-insensitive; separated as
+    /// for the tables' `--rows`).
+    #[arg(long)]
+    pub rows: Option<String>,
     /// Recollect the datasets and retrain everything.
     #[arg(long)]
     pub force: bool,
@@ -185,5 +198,27 @@ impl TwoModeArgs {
             command: std::env::args().collect::<Vec<_>>().join(" "),
             ..StudyConfig::default()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_patterns_split_on_semicolons_when_a_pattern_holds_a_comma() {
+        assert_eq!(row_patterns("GR-1,full)"), ["GR-1", "full)"]);
+        assert_eq!(
+            row_patterns("GR-1 (all; (dense, full) ;"),
+            ["GR-1 (all", "(dense, full)"]
+        );
+        let rows = select_rows(
+            reinbot_study::table1_rows(),
+            &Some("(dense, full);(sparse, value)".into()),
+        )
+        .unwrap();
+        let names: Vec<&str> = rows.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(names, ["ReinboT (dense, full)", "ReinboT (sparse, value)"]);
+        assert!(select_rows(reinbot_study::table1_rows(), &Some("nothing".into())).is_err());
     }
 }

@@ -1,0 +1,173 @@
+//! What the fuzz targets share: each target's body as a plain function, so that the crashing
+//! inputs kept under `regressions/` replay through exactly the code the fuzzer ran
+//! (`cargo test` in this crate, and `crates/reinbot/tests/fuzz_regressions.rs` in CI).
+
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// `.npy` bytes: the array reader and, for object arrays, CALVIN's annotation reader on top.
+pub fn npy(data: &[u8]) {
+    let _ = reinbot_data::npy::parse(data, "fuzz.npy");
+    let _ = reinbot_data::calvin::parse_annotations(data, Path::new("auto_lang_ann.npy"));
+}
+
+/// `.npz` bytes: a zip of `.npy` members, read as CALVIN's frame files are.
+pub fn npz(data: &[u8]) {
+    let _ =
+        reinbot_data::npy::parse_npz(Cursor::new(data), "fuzz.npz", &["rgb_static", "robot_obs"]);
+}
+
+/// A pickle stream, as CALVIN's object arrays carry it.
+pub fn pickle(data: &[u8]) {
+    let _ = reinbot_data::pickle::load(data);
+}
+
+/// The LeRobot v3 files a dataset is read from; the first input byte picks which one the rest
+/// of the input replaces in a real dataset written by lerobot itself.
+pub const LEROBOT_FILES: [&str; 5] = [
+    "meta/info.json",
+    "meta/stats.json",
+    "meta/tasks.parquet",
+    "meta/episodes/chunk-000/file-000.parquet",
+    "data/chunk-000/file-000.parquet",
+];
+
+/// The repository root: this file is compiled from `fuzz/` and from `crates/reinbot/tests/`.
+fn repo_root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .find(|d| d.join("crates/reinbot-data").is_dir())
+        .expect("inside the reinbot repository")
+}
+
+fn lerobot_fixture() -> PathBuf {
+    repo_root().join("crates/reinbot-data/tests/data/lerobot_v3_images")
+}
+
+/// A private copy of the fixture dataset, made once per process.
+fn lerobot_copy() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("reinbot-fuzz-lerobot-{}", std::process::id()));
+        for f in LEROBOT_FILES {
+            let to = dir.join(f);
+            std::fs::create_dir_all(to.parent().expect("file in a folder")).expect("temp folder");
+            std::fs::copy(lerobot_fixture().join(f), &to).expect("fixture file");
+        }
+        dir
+    })
+}
+
+/// Opens the dataset with one file replaced and reads everything a training run reads.
+pub fn lerobot(data: &[u8]) {
+    let Some((&pick, content)) = data.split_first() else {
+        return;
+    };
+    let dir = lerobot_copy();
+    let file = LEROBOT_FILES[pick as usize % LEROBOT_FILES.len()];
+    let original = std::fs::read(lerobot_fixture().join(file)).expect("fixture file");
+    std::fs::write(dir.join(file), content).expect("temp file");
+    if let Ok(ds) = reinbot_data::lerobot::LeRobotDataset::open(dir) {
+        let _ = ds.success_flags();
+        for (key, _) in ds.features() {
+            let _ = ds.stats(key);
+        }
+        for i in 0..ds.num_episodes() {
+            let _ = ds.episode_meta(i);
+            let _ = ds.read_episode(i);
+        }
+    }
+    std::fs::write(dir.join(file), original).expect("temp file");
+}
+
+/// The model the request target serves: the tiny preset with two 16 × 16 cameras.
+pub fn fuzz_model() -> &'static reinbot_model::ModelConfig {
+    static CFG: OnceLock<reinbot_model::ModelConfig> = OnceLock::new();
+    CFG.get_or_init(|| {
+        let mut cfg = reinbot_model::ModelConfig::for_preset(reinbot_model::Preset::Tiny);
+        for c in &mut cfg.cameras {
+            c.size = [16, 16];
+        }
+        cfg
+    })
+}
+
+/// A request as a robot sends it, decoded by the server's own function.
+pub fn request(data: &[u8]) {
+    let cfg = fuzz_model();
+    let _ = reinbot_serve::request::decode_request(data, &reinbot_serve::default_keys(cfg), cfg);
+}
+
+/// Config text; the first byte picks the kind: a collection recipe, a training run (and the
+/// model it resolves to) or a checkpoint's `config.json`.
+pub fn config(data: &[u8]) {
+    let Some((&pick, content)) = data.split_first() else {
+        return;
+    };
+    let text = String::from_utf8_lossy(content);
+    match pick % 3 {
+        0 => {
+            let _ = reinbot_data::collect::Recipe::from_toml_str(&text, "recipe.toml");
+        }
+        1 => {
+            if let Ok(cfg) = reinbot_train::TrainConfig::from_toml_str(&text, "train.toml") {
+                let _ = cfg.resolved_model();
+            }
+        }
+        _ => {
+            let _ = reinbot_model::checkpoint::parse_config(&text, Path::new("config.json"));
+        }
+    }
+}
+
+/// A checkpoint directory: the input is `model.safetensors` beside the tiny model's
+/// `config.json` (first byte even), or `config.json` beside a matching checkpoint (odd).
+pub fn checkpoint(data: &[u8]) {
+    let Some((&pick, content)) = data.split_first() else {
+        return;
+    };
+    let dir = checkpoint_copy();
+    let file = if pick % 2 == 0 {
+        "model.safetensors"
+    } else {
+        "config.json"
+    };
+    let original = std::fs::read(dir.join(format!("{file}.orig"))).expect("saved checkpoint");
+    std::fs::write(dir.join(file), content).expect("temp file");
+    let _ = reinbot_model::checkpoint::load(dir, &burn::prelude::Device::flex());
+    std::fs::write(dir.join(file), original).expect("temp file");
+}
+
+/// The checkpoint target's model: a few thousand parameters (`fuzz/model_config.json`), so
+/// that its `model.safetensors` is small enough to mutate.
+pub const CHECKPOINT_MODEL: &str = include_str!("../model_config.json");
+
+/// A checkpoint of [`CHECKPOINT_MODEL`] saved by reinbot itself, made once per process; the
+/// `.orig` copies restore it after each input. With `REINBOT_FUZZ_WRITE_SEED=DIR` its weights
+/// are also written to `DIR/weights` as a seed (`fuzz/run.sh` does this).
+fn checkpoint_copy() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("reinbot-fuzz-ckpt-{}", std::process::id()));
+        let cfg = reinbot_model::checkpoint::parse_config(
+            CHECKPOINT_MODEL,
+            Path::new("model_config.json"),
+        )
+        .expect("fuzz/model_config.json is a valid model");
+        let net = cfg
+            .init(&burn::prelude::Device::flex())
+            .expect("fuzz model");
+        reinbot_model::checkpoint::save(&net, &serde_json::Value::Null, &[], &dir)
+            .expect("save checkpoint");
+        for f in ["model.safetensors", "config.json"] {
+            std::fs::copy(dir.join(f), dir.join(format!("{f}.orig"))).expect("copy");
+        }
+        if let Some(seeds) = std::env::var_os("REINBOT_FUZZ_WRITE_SEED") {
+            let mut seed = vec![0u8];
+            seed.extend(std::fs::read(dir.join("model.safetensors")).expect("weights"));
+            std::fs::write(Path::new(&seeds).join("weights"), seed).expect("seed");
+        }
+        dir
+    })
+}
