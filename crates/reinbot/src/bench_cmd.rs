@@ -91,12 +91,16 @@ pub enum BenchCommand {
     /// one in `--malformed-every` is malformed; every valid one must be answered. Prints the
     /// valid requests' p50 / p99 latency and resident memory before and after.
     Soak {
+        /// The served network (random weights).
         #[arg(long, value_enum, default_value = "tiny")]
         preset: Preset,
+        /// Clients connected at once.
         #[arg(long, default_value_t = 8)]
         clients: usize,
+        /// Requests each client sends.
         #[arg(long, default_value_t = 2000)]
         requests: usize,
+        /// One request in this many is malformed, cycling through seven kinds (0: none).
         #[arg(long, default_value_t = 4)]
         malformed_every: usize,
         #[arg(long)]
