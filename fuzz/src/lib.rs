@@ -45,9 +45,38 @@ fn lerobot_fixture() -> PathBuf {
     repo_root().join("crates/reinbot-data/tests/data/lerobot_v3_images")
 }
 
+/// A folder of files made once per process, their original bytes kept in memory: each input
+/// replaces one file, and the original is written back after it.
+struct Scratch {
+    dir: PathBuf,
+    originals: Vec<(&'static str, Vec<u8>)>,
+}
+
+impl Scratch {
+    fn new(dir: PathBuf, files: &[&'static str]) -> Self {
+        let originals = files
+            .iter()
+            .map(|f| (*f, std::fs::read(dir.join(f)).expect("scratch file")))
+            .collect();
+        Self { dir, originals }
+    }
+
+    /// Runs `read` on the folder with `file` holding `content`.
+    fn with_replaced(&self, file: &str, content: &[u8], read: impl FnOnce(&Path)) {
+        let (_, original) = self
+            .originals
+            .iter()
+            .find(|(f, _)| *f == file)
+            .expect("a scratch file");
+        std::fs::write(self.dir.join(file), content).expect("temp file");
+        read(&self.dir);
+        std::fs::write(self.dir.join(file), original).expect("temp file");
+    }
+}
+
 /// A private copy of the fixture dataset, made once per process.
-fn lerobot_copy() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
+fn lerobot_copy() -> &'static Scratch {
+    static DIR: OnceLock<Scratch> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = std::env::temp_dir().join(format!("reinbot-fuzz-lerobot-{}", std::process::id()));
         for f in LEROBOT_FILES {
@@ -55,7 +84,7 @@ fn lerobot_copy() -> &'static Path {
             std::fs::create_dir_all(to.parent().expect("file in a folder")).expect("temp folder");
             std::fs::copy(lerobot_fixture().join(f), &to).expect("fixture file");
         }
-        dir
+        Scratch::new(dir, &LEROBOT_FILES)
     })
 }
 
@@ -64,21 +93,19 @@ pub fn lerobot(data: &[u8]) {
     let Some((&pick, content)) = data.split_first() else {
         return;
     };
-    let dir = lerobot_copy();
     let file = LEROBOT_FILES[pick as usize % LEROBOT_FILES.len()];
-    let original = std::fs::read(lerobot_fixture().join(file)).expect("fixture file");
-    std::fs::write(dir.join(file), content).expect("temp file");
-    if let Ok(ds) = reinbot_data::lerobot::LeRobotDataset::open(dir) {
-        let _ = ds.success_flags();
-        for (key, _) in ds.features() {
-            let _ = ds.stats(key);
+    lerobot_copy().with_replaced(file, content, |dir| {
+        if let Ok(ds) = reinbot_data::lerobot::LeRobotDataset::open(dir) {
+            let _ = ds.success_flags();
+            for (key, _) in ds.features() {
+                let _ = ds.stats(key);
+            }
+            for i in 0..ds.num_episodes() {
+                let _ = ds.episode_meta(i);
+                let _ = ds.read_episode(i);
+            }
         }
-        for i in 0..ds.num_episodes() {
-            let _ = ds.episode_meta(i);
-            let _ = ds.read_episode(i);
-        }
-    }
-    std::fs::write(dir.join(file), original).expect("temp file");
+    });
 }
 
 /// The model the request target serves: the tiny preset with two 16 × 16 cameras.
@@ -127,27 +154,25 @@ pub fn checkpoint(data: &[u8]) {
     let Some((&pick, content)) = data.split_first() else {
         return;
     };
-    let dir = checkpoint_copy();
     let file = if pick % 2 == 0 {
         "model.safetensors"
     } else {
         "config.json"
     };
-    let original = std::fs::read(dir.join(format!("{file}.orig"))).expect("saved checkpoint");
-    std::fs::write(dir.join(file), content).expect("temp file");
-    let _ = reinbot_model::checkpoint::load(dir, &burn::prelude::Device::flex());
-    std::fs::write(dir.join(file), original).expect("temp file");
+    checkpoint_copy().with_replaced(file, content, |dir| {
+        let _ = reinbot_model::checkpoint::load(dir, &burn::prelude::Device::flex());
+    });
 }
 
 /// The checkpoint target's model: a few thousand parameters (`fuzz/model_config.json`), so
 /// that its `model.safetensors` is small enough to mutate.
 pub const CHECKPOINT_MODEL: &str = include_str!("../model_config.json");
 
-/// A checkpoint of [`CHECKPOINT_MODEL`] saved by reinbot itself, made once per process; the
-/// `.orig` copies restore it after each input. With `REINBOT_FUZZ_WRITE_SEED=DIR` its weights
-/// are also written to `DIR/weights` as a seed (`fuzz/run.sh` does this).
-fn checkpoint_copy() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
+/// A checkpoint of [`CHECKPOINT_MODEL`] saved by reinbot itself, made once per process. With
+/// `REINBOT_FUZZ_WRITE_SEED=DIR` its weights are also written to `DIR/weights` as a seed
+/// (`fuzz/run.sh` does this).
+fn checkpoint_copy() -> &'static Scratch {
+    static DIR: OnceLock<Scratch> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = std::env::temp_dir().join(format!("reinbot-fuzz-ckpt-{}", std::process::id()));
         let cfg = reinbot_model::checkpoint::parse_config(
@@ -160,14 +185,11 @@ fn checkpoint_copy() -> &'static Path {
             .expect("fuzz model");
         reinbot_model::checkpoint::save(&net, &serde_json::Value::Null, &[], &dir)
             .expect("save checkpoint");
-        for f in ["model.safetensors", "config.json"] {
-            std::fs::copy(dir.join(f), dir.join(format!("{f}.orig"))).expect("copy");
-        }
         if let Some(seeds) = std::env::var_os("REINBOT_FUZZ_WRITE_SEED") {
             let mut seed = vec![0u8];
             seed.extend(std::fs::read(dir.join("model.safetensors")).expect("weights"));
             std::fs::write(Path::new(&seeds).join("weights"), seed).expect("seed");
         }
-        dir
+        Scratch::new(dir, &["model.safetensors", "config.json"])
     })
 }
