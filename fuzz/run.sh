@@ -2,7 +2,7 @@
 # Fuzzes reinbot's readers of outside input with libFuzzer (cargo-fuzz, nightly toolchain).
 #
 #   fuzz/run.sh TARGET SECONDS [libFuzzer flags…]   one target (or `all`) for SECONDS each
-#   fuzz/run.sh --smoke [RUNS]                      every target for RUNS executions (2000)
+#   fuzz/run.sh --smoke [RUNS]                      every target for RUNS executions (2000, seed 1)
 #   fuzz/run.sh --list                              the targets
 #
 # Targets: npy, npz, pickle (CALVIN's files), lerobot (a LeRobot v3 dataset with one file
@@ -51,7 +51,8 @@ run_target() {
 
 if [[ "${1:-}" == "--smoke" ]]; then
   runs=${2:-2000}
-  for t in "${TARGETS[@]}"; do run_target "$t" -runs="$runs"; done
+  # A fixed seed: the same checkout smokes the same inputs, so CI is not a lottery.
+  for t in "${TARGETS[@]}"; do run_target "$t" -runs="$runs" -seed=1; done
   exit 0
 fi
 

@@ -1,2 +1,2 @@
 #![no_main]
-libfuzzer_sys::fuzz_target!(|data: &[u8]| reinbot_fuzz::config(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| reinbot_fuzz::run(reinbot_fuzz::config, data));

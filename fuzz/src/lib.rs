@@ -6,6 +6,30 @@ use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+/// Runs one target body under libFuzzer, letting the library catch panics it means to catch.
+///
+/// libfuzzer-sys's panic hook aborts on every panic, even one that reinbot-data catches and
+/// turns into an error (a panic inside the `parquet` crate on a malformed file). This hook only
+/// keeps the message and a backtrace; a panic that escapes the body is printed with them and
+/// aborts, so libFuzzer still records the input as a crash.
+pub fn run(body: fn(&[u8]), data: &[u8]) {
+    use std::cell::RefCell;
+    thread_local! {
+        static LAST_PANIC: RefCell<String> = const { RefCell::new(String::new()) };
+    }
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        std::panic::set_hook(Box::new(|info| {
+            let trace = std::backtrace::Backtrace::force_capture();
+            LAST_PANIC.with(|p| *p.borrow_mut() = format!("{info}\n{trace}"));
+        }))
+    });
+    if std::panic::catch_unwind(|| body(data)).is_err() {
+        LAST_PANIC.with(|p| eprintln!("panic escaped the target: {}", p.borrow()));
+        std::process::abort();
+    }
+}
+
 /// `.npy` bytes: the array reader and, for object arrays, CALVIN's annotation reader on top.
 pub fn npy(data: &[u8]) {
     let _ = reinbot_data::npy::parse(data, "fuzz.npy");

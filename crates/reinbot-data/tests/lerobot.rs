@@ -461,3 +461,35 @@ fn a_feature_whose_shape_disagrees_with_its_declaration_is_an_error() {
         "{err}"
     );
 }
+
+#[test]
+fn a_data_file_on_which_the_parquet_crate_panics_is_an_error_naming_it() {
+    // Inputs the lerobot fuzz target found (fuzz/regressions/lerobot): the first byte picks the
+    // replaced file (4: the data parquet), the rest is its content.
+    let found = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/regressions/lerobot");
+    let mut cases = 0;
+    for e in std::fs::read_dir(&found).unwrap() {
+        let path = e.unwrap().path();
+        let input = std::fs::read(&path).unwrap();
+        if input[0] % 5 != 4 {
+            continue;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("ds");
+        copy_dir(&fixture("lerobot_v3_images"), &root);
+        std::fs::write(root.join("data/chunk-000/file-000.parquet"), &input[1..]).unwrap();
+        let ds = LeRobotDataset::open(&root).unwrap();
+        let errors: Vec<String> = (0..ds.num_episodes())
+            .filter_map(|i| ds.read_episode(i).err().map(|e| e.to_string()))
+            .collect();
+        eprintln!("{}: {errors:?}", path.display());
+        assert!(
+            errors
+                .iter()
+                .any(|e| e.contains("data/chunk-000/file-000.parquet") && e.contains("malformed")),
+            "{errors:?}"
+        );
+        cases += 1;
+    }
+    assert!(cases >= 2);
+}

@@ -3,6 +3,7 @@
 //! toolchain): a reader that panics, or a target that stops compiling, fails the suite.
 
 #[path = "../../../fuzz/src/lib.rs"]
+#[allow(dead_code)] // `run` is libFuzzer's entry; this replay calls the bodies directly.
 mod fuzz;
 
 use std::path::Path;

@@ -64,23 +64,41 @@ fn read_json(path: &Path) -> Result<Value, DataError> {
     })
 }
 
+/// Runs a parquet read, turning a panic inside the `parquet` crate into an error naming the file.
+///
+/// Some malformed files (a column chunk with a negative offset, a data page before its
+/// dictionary) make parquet 60 panic instead of returning an error; found by fuzzing
+/// (`fuzz/run.sh lerobot`). A user's corrupted dataset must get an error, not a crash.
+fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T, DataError>) -> Result<T, DataError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(read)).unwrap_or_else(|payload| {
+        let why = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "the parquet reader panicked".into());
+        Err(DataError::parquet(path, format!("malformed file ({why})")))
+    })
+}
+
 fn read_parquet(path: &Path, projection: Option<&[&str]>) -> Result<Vec<RecordBatch>, DataError> {
     let file = File::open(path).map_err(crate::open_error(path))?;
-    let mut builder =
-        ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| DataError::parquet(path, e))?;
-    if let Some(cols) = projection {
-        let schema = builder.parquet_schema();
-        let idx: Vec<usize> = cols
-            .iter()
-            .filter_map(|c| builder.schema().fields().iter().position(|f| f.name() == c))
-            .collect();
-        let mask = ProjectionMask::roots(schema, idx);
-        builder = builder.with_projection(mask);
-    }
-    let reader = builder.build().map_err(|e| DataError::parquet(path, e))?;
-    reader
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| DataError::parquet(path, e))
+    guarded(path, || {
+        let mut builder = ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(|e| DataError::parquet(path, e))?;
+        if let Some(cols) = projection {
+            let schema = builder.parquet_schema();
+            let idx: Vec<usize> = cols
+                .iter()
+                .filter_map(|c| builder.schema().fields().iter().position(|f| f.name() == c))
+                .collect();
+            let mask = ProjectionMask::roots(schema, idx);
+            builder = builder.with_projection(mask);
+        }
+        let reader = builder.build().map_err(|e| DataError::parquet(path, e))?;
+        reader
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| DataError::parquet(path, e))
+    })
 }
 
 fn column<'a>(batch: &'a RecordBatch, name: &str, file: &Path) -> Result<&'a ArrayRef, DataError> {
@@ -558,20 +576,22 @@ impl LeRobotDataset {
         rows: usize,
     ) -> Result<Vec<RecordBatch>, DataError> {
         let file = File::open(path).map_err(io_error(path))?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new(file)
-            .map_err(|e| DataError::parquet(path, e))?;
-        let total = builder.metadata().file_metadata().num_rows() as usize;
-        let mut selectors = vec![RowSelector::skip(offset), RowSelector::select(rows)];
-        if offset + rows < total {
-            selectors.push(RowSelector::skip(total - offset - rows));
-        }
-        let reader = builder
-            .with_row_selection(RowSelection::from(selectors))
-            .build()
-            .map_err(|e| DataError::parquet(path, e))?;
-        reader
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| DataError::parquet(path, e))
+        guarded(path, || {
+            let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+                .map_err(|e| DataError::parquet(path, e))?;
+            let total = builder.metadata().file_metadata().num_rows().max(0) as usize;
+            let mut selectors = vec![RowSelector::skip(offset), RowSelector::select(rows)];
+            if offset + rows < total {
+                selectors.push(RowSelector::skip(total - offset - rows));
+            }
+            let reader = builder
+                .with_row_selection(RowSelection::from(selectors))
+                .build()
+                .map_err(|e| DataError::parquet(path, e))?;
+            reader
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| DataError::parquet(path, e))
+        })
     }
 
     fn video_frames(
