@@ -222,8 +222,6 @@ pub fn legend(c: &mut Canvas, x: f32, y: f32, names: &[String]) {
     }
 }
 
-/// An episode: joint positions with the sub-goals as dashed lines, then one panel per
-
 /// Overlaid histograms, one colour per group (e.g. data source), each normalised to fractions
 /// of its `unit`s (e.g. "episodes", "steps").
 pub fn histogram_figure(
@@ -284,6 +282,64 @@ pub fn histogram_figure(
     c.img
 }
 
+/// One panel of a parameter sweep: a value against a setting, with an optional interval.
+pub struct SweepPanel {
+    pub title: String,
+    pub xlabel: String,
+    pub ylabel: String,
+    /// In setting order.
+    pub points: Vec<PlotPoint>,
+}
+
+/// (setting, value, its interval where there is one).
+pub type PlotPoint = (f64, f64, Option<(f64, f64)>);
+
+/// Panels two to a row, each a line through its points with the intervals as whiskers.
+pub fn sweep_figure(title: &str, panels: &[SweepPanel]) -> Image {
+    let rows = panels.len().div_ceil(2).max(1) as u32;
+    let (w, cell_h) = (900u32, 300u32);
+    let h = 50 + rows * cell_h;
+    let mut c = Canvas::new(w, h);
+    c.text(70.0, 26.0, title, 16.0, [0, 0, 0], 0.0);
+    let cell_w = w as f32 / 2.0;
+    for (i, sp) in panels.iter().enumerate() {
+        let (col, row) = ((i % 2) as f32, (i / 2) as f32);
+        let (ox, oy) = (col * cell_w, 50.0 + row * cell_h as f32);
+        let xs = sp.points.iter().map(|p| p.0);
+        let (xlo, xhi) = limits(xs);
+        let ys = sp.points.iter().flat_map(|(_, y, ci)| {
+            let (lo, hi) = ci.unwrap_or((*y, *y));
+            [*y, lo, hi]
+        });
+        let (ylo, yhi) = limits(ys.chain([0.0]));
+        let pad = (xhi - xlo).max(1e-9) * 0.08;
+        let p = Panel {
+            x0: ox + 60.0,
+            y0: oy + 30.0,
+            x1: ox + cell_w - 20.0,
+            y1: oy + cell_h as f32 - 50.0,
+            xlim: (xlo - pad, xhi + pad),
+            ylim: (ylo, yhi + (yhi - ylo).max(1e-9) * 0.1),
+        };
+        p.axes(&mut c, &sp.title, &sp.xlabel, &sp.ylabel);
+        let colour = PALETTE[0];
+        for pair in sp.points.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            c.line(p.px(a.0), p.py(a.1), p.px(b.0), p.py(b.1), colour);
+        }
+        for (x, y, ci) in &sp.points {
+            let (px, py) = (p.px(*x), p.py(*y));
+            if let Some((lo, hi)) = ci {
+                c.line(px, p.py(*lo), px, p.py(*hi), colour);
+                c.line(px - 4.0, p.py(*lo), px + 4.0, p.py(*lo), colour);
+                c.line(px - 4.0, p.py(*hi), px + 4.0, p.py(*hi), colour);
+            }
+            c.rect(px - 3.0, py - 3.0, px + 3.0, py + 3.0, colour, 1.0);
+        }
+    }
+    c.img
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,5 +369,40 @@ mod tests {
             10,
         );
         assert!(hist.data.chunks(3).filter(|p| p != &WHITE).count() > 2_000);
+    }
+
+    #[test]
+    fn a_sweep_draws_each_panel_with_its_points_in_the_series_colour() {
+        let panel = |points| SweepPanel {
+            title: "average length".into(),
+            xlabel: "log10 λ".into(),
+            ylabel: String::new(),
+            points,
+        };
+        let fig = sweep_figure(
+            "sweep",
+            &[
+                panel(vec![
+                    (-4.0, 1.2, Some((1.0, 1.4))),
+                    (-3.0, 1.6, Some((1.3, 1.9))),
+                ]),
+                panel(vec![(0.5, 0.3, None), (0.9, 0.7, None), (0.99, 0.6, None)]),
+                panel(vec![]),
+            ],
+        );
+        assert_eq!((fig.width, fig.height), (900, 50 + 2 * 300));
+        let coloured = |x0: u32, x1: u32, y0: u32, y1: u32| {
+            (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .filter(|&(x, y)| {
+                    let i = ((y * fig.width + x) * 3) as usize;
+                    fig.data[i..i + 3] == PALETTE[0]
+                })
+                .count()
+        };
+        // Both top panels carry points; the empty third panel has axes only.
+        assert!(coloured(0, 450, 50, 350) > 30);
+        assert!(coloured(450, 900, 50, 350) > 30);
+        assert_eq!(coloured(0, 450, 350, 650), 0);
     }
 }

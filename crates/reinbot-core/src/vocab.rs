@@ -224,6 +224,7 @@ vocabulary! {
         Hidden = "hidden": "the RTG decoder's hidden layer (the paper)",
         Value = "value": "also an embedding of the return-to-go: the true one in training, the predicted one when acting (ours)",
         Outcome = "outcome": "also an embedding of the episode's outcome (1 success, 0 failure): the true one in training, the RTG head's upper-expectile success estimate when acting (ours)",
+        Success = "success": "as `outcome` in training; when acting, the outcome of success (1) instead of the estimate, so that no prediction of failure can steer the actions (ours)",
     }
 }
 

@@ -110,12 +110,24 @@ pub struct RtgConfig {
     /// is zeroed before it is embedded (**ours**; 0 keeps it always).
     #[serde(default)]
     pub value_dropout: f64,
+    /// Whether the action decoder reads ĝ_hidden (the paper: yes). Off, the RTG decoder is an
+    /// auxiliary head and, with `value` / `outcome` / `success`, the value is all the action
+    /// decoder learns of the return (**ours**).
+    #[serde(default = "yes")]
+    pub hidden_to_actions: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl RtgConfig {
     /// Whether the RTG head also predicts the episode's outcome (after the RTG vector).
     pub fn predicts_outcome(&self) -> bool {
-        self.conditioning == RtgConditioning::Outcome
+        matches!(
+            self.conditioning,
+            RtgConditioning::Outcome | RtgConditioning::Success
+        )
     }
 
     /// Outputs of the RTG head: the RTG vector, then the outcome where it is predicted.
@@ -128,7 +140,7 @@ impl RtgConfig {
         match self.conditioning {
             RtgConditioning::Hidden => 0,
             RtgConditioning::Value => self.dim,
-            RtgConditioning::Outcome => 1,
+            RtgConditioning::Outcome | RtgConditioning::Success => 1,
         }
     }
 }

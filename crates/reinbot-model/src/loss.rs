@@ -41,7 +41,7 @@ impl Targets {
         match conditioning {
             RtgConditioning::Hidden => None,
             RtgConditioning::Value => self.rtg.as_ref(),
-            RtgConditioning::Outcome => self.outcome.as_ref(),
+            RtgConditioning::Outcome | RtgConditioning::Success => self.outcome.as_ref(),
         }
     }
 }

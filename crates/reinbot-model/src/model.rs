@@ -91,7 +91,11 @@ impl ModelConfig {
     pub fn init(&self, device: &Device) -> Result<ReinboT, ModelError> {
         self.validate()?;
         let h = self.backbone.hidden;
-        let rtg_width = self.rtg.as_ref().map_or(0, |r| r.width);
+        let rtg_width = self
+            .rtg
+            .as_ref()
+            .filter(|r| r.hidden_to_actions)
+            .map_or(0, |r| r.width);
         let value = self.rtg.as_ref().filter(|r| r.conditioning.reads_value());
         let value_width = value.map_or(0, |r| r.width);
         Ok(ReinboT {
@@ -214,7 +218,8 @@ impl ReinboT {
     }
 
     /// The action decoder's condition at every step: the [ACTION] outputs joined with
-    /// ĝ_hidden and, with `value` conditioning, an embedding of `value` [b, t, rtg dim].
+    /// ĝ_hidden (unless `hidden_to_actions` is off) and, with `value` conditioning, an
+    /// embedding of `value` [b, t, rtg dim].
     fn condition(
         &self,
         action: Tensor<3>,
@@ -222,7 +227,12 @@ impl ReinboT {
         value: Option<Tensor<3>>,
     ) -> Tensor<3> {
         let mut parts = vec![action];
-        if let Some(r) = rtg {
+        let reads_hidden = self
+            .config
+            .rtg
+            .as_ref()
+            .is_some_and(|r| r.hidden_to_actions);
+        if let Some(r) = rtg.filter(|_| reads_hidden) {
             parts.push(r.hidden.clone());
         }
         if let (Some(embed), Some(v)) = (&self.rtg_value, value) {
@@ -267,7 +277,8 @@ impl ReinboT {
     }
 
     /// What `value` / `outcome` conditioning reads when no true value is given: the RTG
-    /// head's own prediction, detached so that the action loss does not move it.
+    /// head's own prediction, detached so that the action loss does not move it; `success`
+    /// reads the outcome of success.
     fn predicted_value(&self, rtg: Option<&RtgPrediction>) -> Option<Tensor<3>> {
         let cfg = self.config.rtg.as_ref()?;
         let r = rtg?;
@@ -275,6 +286,7 @@ impl ReinboT {
             RtgConditioning::Hidden => None,
             RtgConditioning::Value => Some(r.rtg.clone().detach()),
             RtgConditioning::Outcome => r.outcome.clone().map(|o| o.detach()),
+            RtgConditioning::Success => r.outcome.as_ref().map(|o| o.ones_like()),
         }
     }
 

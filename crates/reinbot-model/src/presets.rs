@@ -88,6 +88,7 @@ fn small() -> PresetSpec {
                 dim: reinbot_core::RewardMode::DenseFull.rtg_dim(),
                 conditioning: reinbot_core::RtgConditioning::Hidden,
                 value_dropout: 0.0,
+                hidden_to_actions: true,
             }),
             cvae: CvaeConfig {
                 latent: 16,

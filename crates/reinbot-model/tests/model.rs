@@ -337,7 +337,7 @@ fn value_and_outcome_conditioning_read_the_true_value_in_training_and_the_predic
         cfg.rtg.as_mut().unwrap().conditioning = conditioning;
         let (reads_value, outcome) = (
             conditioning.reads_value(),
-            conditioning == RtgConditioning::Outcome,
+            cfg.rtg.as_ref().unwrap().predicts_outcome(),
         );
         device.seed(5);
         let net = cfg.init(&device).unwrap();
@@ -371,7 +371,8 @@ fn value_and_outcome_conditioning_read_the_true_value_in_training_and_the_predic
         );
         let (losses, _) = net.loss(&batch).unwrap();
         assert_eq!(losses.outcome.is_some(), outcome);
-        // Acting: no value is given; `act` is the decoder on the predicted one.
+        // Acting: no value is given; `act` is the decoder on the predicted one (on success
+        // itself with `success`).
         let acted = net.act(&obs).unwrap();
         let predicted = net
             .forward(&obs, &batch.chunks(), None)
@@ -379,6 +380,10 @@ fn value_and_outcome_conditioning_read_the_true_value_in_training_and_the_predic
             .rtg
             .unwrap();
         let predicted = predicted.outcome.unwrap_or(predicted.rtg);
+        let predicted = match conditioning {
+            RtgConditioning::Success => predicted.ones_like(),
+            _ => predicted,
+        };
         let given = net.act_with_return(&obs, Some(predicted.clone())).unwrap();
         assert!(max_diff(arm_of(&acted), arm_of(&given)) < 1e-5);
         let steered = net
@@ -423,4 +428,78 @@ fn a_config_that_init_would_panic_or_run_out_of_memory_on_is_refused_by_name() {
     let mut cfg = tiny();
     cfg.text.vocab = usize::MAX;
     assert_eq!(field_of(&cfg), "backbone / vision / text sizes");
+}
+
+#[test]
+fn success_trains_exactly_as_outcome() {
+    // `success` differs from `outcome` only when acting: the same head, the same embedding and
+    // the same training value (compared structurally: a seeded comparison of two inits would
+    // race the other tests for the device's RNG).
+    use reinbot_model::config::RtgConditioning::{Outcome, Success};
+    let device = Device::flex();
+    let mut cfg = tiny();
+    let with = |c| {
+        let mut r = cfg.rtg.clone().unwrap();
+        r.conditioning = c;
+        r
+    };
+    let (o, s) = (with(Outcome), with(Success));
+    assert_eq!(
+        (o.head_dim(), o.value_dim(), o.predicts_outcome()),
+        (s.head_dim(), s.value_dim(), s.predicts_outcome())
+    );
+    cfg.rtg = Some(s);
+    let batch = synthetic_batch(&cfg, 2, 1, &device);
+    let (a, b) = (
+        batch.targets.value(Outcome).unwrap(),
+        batch.targets.value(Success).unwrap(),
+    );
+    assert_eq!(a.to_data(), b.to_data());
+    assert_eq!(
+        a.to_data(),
+        batch.targets.outcome.as_ref().unwrap().to_data()
+    );
+}
+
+#[test]
+fn without_hidden_to_actions_the_action_loss_does_not_reach_the_rtg_decoder() {
+    for hidden_to_actions in [true, false] {
+        let mut cfg = tiny();
+        cfg.rtg.as_mut().unwrap().hidden_to_actions = hidden_to_actions;
+        let device = Device::flex().autodiff();
+        device.seed(7);
+        let net = cfg.init(&device).unwrap();
+        let batch = synthetic_batch(&cfg, 4, 1, &device);
+        let (losses, _) = net.loss(&batch).unwrap();
+        let grads = losses.arm.backward();
+        let mut check = GradCheck {
+            grads: &grads,
+            path: vec![],
+            missing: vec![],
+            checked: 0,
+        };
+        net.rtg_decoder.as_ref().unwrap().visit(&mut check);
+        let reached = check.checked - check.missing.len();
+        assert!(check.checked > 0);
+        assert_eq!(
+            reached > 0,
+            hidden_to_actions,
+            "hidden_to_actions = {hidden_to_actions}: the arm loss reached {reached} of {} RTG decoder parameters",
+            check.checked
+        );
+    }
+}
+
+#[test]
+fn a_checkpoint_config_from_before_hidden_to_actions_reads_as_the_paper() {
+    let cfg = tiny();
+    let mut json = serde_json::to_value(&cfg).unwrap();
+    json["rtg"]
+        .as_object_mut()
+        .unwrap()
+        .remove("hidden_to_actions")
+        .unwrap();
+    let read: ModelConfig = serde_json::from_value(json).unwrap();
+    assert!(read.rtg.as_ref().unwrap().hidden_to_actions);
+    assert_eq!(read, cfg);
 }

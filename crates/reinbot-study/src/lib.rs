@@ -5,7 +5,7 @@
 //! (pre-training on all data, fine-tuning on the annotated episodes), each evaluated on
 //! CALVIN-protocol chains, and the table and figures written ([`run_study`]), once or once per
 //! seed with every chain of every seed pooled ([`run_seeded_study`]). `reinbot demo` and
-//! `reinbot bench table1|table2|fig5|two-mode` all go through it; the command line keeps only
+//! `reinbot bench table1|table2|fig3|fig5|two-mode` all go through it; the command line keeps only
 //! flags and printing.
 
 mod dataset;
@@ -14,6 +14,7 @@ pub mod returns;
 pub mod rows;
 mod seeds;
 pub mod subgoals;
+mod sweep;
 mod train;
 
 use std::path::{Path, PathBuf};
@@ -25,8 +26,9 @@ use reinbot_sim::config::SimConfig;
 use serde::Serialize;
 
 pub use dataset::prepare_dataset;
-pub use rows::{Row, demo_rows, fig5_rows, table1_rows, table2_rows, two_mode_rows};
+pub use rows::{Row, demo_rows, fig3_rows, fig5_rows, table1_rows, table2_rows, two_mode_rows};
 pub use seeds::{SeededOutcome, SeededRow, run_seeded_study};
+pub use sweep::{Fig3Outcome, SweepPoint, run_fig3};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {

@@ -14,8 +14,14 @@ pub struct Row {
     pub annotated_only: bool,
     /// The RTG loss's expectile m (the preset's, 0.9, when `None`).
     pub expectile: Option<f64>,
+    /// The outcome loss's weight (the preset's, 1.0, when `None`).
+    pub outcome_weight: Option<f64>,
+    /// λ, the RTG loss's weight (the preset's, 1e-3, when `None`).
+    pub rtg_weight: Option<f64>,
     /// What conditions the action decoder (the paper's `hidden` by default).
     pub conditioning: RtgConditioning,
+    /// Whether the action decoder reads ĝ_hidden (the paper's, by default).
+    pub hidden_to_actions: bool,
     /// Pre-training on these sources only (empty: all data). A diagnostic, not a method: it
     /// needs labels of quality that the methods do not get.
     pub sources: Vec<Source>,
@@ -31,7 +37,10 @@ impl Row {
             without: None,
             annotated_only: false,
             expectile: None,
+            outcome_weight: None,
+            rtg_weight: None,
             conditioning: RtgConditioning::Hidden,
+            hidden_to_actions: true,
             sources: Vec::new(),
         }
     }
@@ -85,6 +94,37 @@ pub fn table1_rows() -> Vec<Row> {
                 DenseFull,
             )
         },
+        Row {
+            conditioning: RtgConditioning::Success,
+            ..Row::new(
+                "ReinboT (dense, full, success)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
+        Row {
+            conditioning: RtgConditioning::Success,
+            ..Row::new("ReinboT (sparse, success)", Variant::Reinbot, Sparse)
+        },
+        Row {
+            conditioning: RtgConditioning::Success,
+            hidden_to_actions: false,
+            ..Row::new(
+                "ReinboT (dense, full, success, no hidden)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
+        Row {
+            conditioning: RtgConditioning::Success,
+            hidden_to_actions: false,
+            outcome_weight: Some(0.0),
+            ..Row::new(
+                "ReinboT (dense, full, success, no hidden, no outcome loss)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
     ]
 }
 
@@ -121,6 +161,10 @@ pub fn two_mode_rows() -> Vec<Row> {
         conditioning: RtgConditioning::Value,
         ..Row::new(name, Variant::Reinbot, mode)
     };
+    let success = |name: &str, mode| Row {
+        conditioning: RtgConditioning::Success,
+        ..Row::new(name, Variant::Reinbot, mode)
+    };
     vec![
         Row::new("GR-1 (all data)", Variant::Gr1, Sparse),
         Row::new("ReinboT (sparse, hidden)", Variant::Reinbot, Sparse),
@@ -128,6 +172,8 @@ pub fn two_mode_rows() -> Vec<Row> {
         Row::new("ReinboT (dense, full, hidden)", Variant::Reinbot, DenseFull),
         value("ReinboT (dense, full, value)", DenseFull),
         value("ReinboT (dense, single, value)", DenseSingle),
+        success("ReinboT (sparse, success)", Sparse),
+        success("ReinboT (dense, full, success)", DenseFull),
     ]
 }
 
@@ -144,6 +190,28 @@ pub fn fig5_rows() -> Vec<Row> {
         m("ReinboT m = 0.9", 0.9),
         m("ReinboT m = 0.99", 0.99),
     ]
+}
+
+/// The λ of Fig. 3's m sweep (the preset's).
+pub const FIG3_LAMBDA: f64 = 1e-3;
+/// The m of Fig. 3's λ sweep (the preset's).
+pub const FIG3_EXPECTILE: f64 = 0.9;
+
+/// The paper's Fig. 3: ReinboT (dense, full) under λ ∈ {1e-4 … 1e-1} at m = 0.9, and under
+/// m ∈ {0.5, 0.7, 0.9, 0.99} at λ = 1e-3 (one row is in both sweeps).
+pub fn fig3_rows() -> Vec<Row> {
+    let point = |lambda: f64, m: f64| Row {
+        rtg_weight: Some(lambda),
+        expectile: Some(m),
+        ..Row::new(
+            format!("ReinboT (λ = {lambda:e}, m = {m})"),
+            Variant::Reinbot,
+            RewardMode::DenseFull,
+        )
+    };
+    let lambdas = [1e-4, 1e-3, 1e-2, 1e-1].map(|l| point(l, FIG3_EXPECTILE));
+    let ms = [0.5, 0.7, 0.99].map(|m| point(FIG3_LAMBDA, m));
+    lambdas.into_iter().chain(ms).collect()
 }
 
 /// The rows whose name contains one of `patterns` (case-insensitive; all rows when there are
@@ -178,7 +246,10 @@ mod tests {
                 "GR-1 (all data)",
                 "ReinboT (dense, full)",
                 "ReinboT (dense, full, value)",
-                "ReinboT (dense, full, outcome)"
+                "ReinboT (dense, full, outcome)",
+                "ReinboT (dense, full, success)",
+                "ReinboT (dense, full, success, no hidden)",
+                "ReinboT (dense, full, success, no hidden, no outcome loss)"
             ]
         );
         let table2: Vec<String> = table2_rows().into_iter().map(|r| r.name).collect();
@@ -195,5 +266,36 @@ mod tests {
         );
         assert_eq!(select(rows.clone(), &[]).unwrap().len(), rows.len());
         assert!(select(rows, &["nothing like it".into()]).is_none());
+    }
+
+    #[test]
+    fn fig3_sweeps_lambda_at_the_default_m_and_m_at_the_default_lambda() {
+        let rows = fig3_rows();
+        let point = |r: &Row| (r.rtg_weight.unwrap(), r.expectile.unwrap());
+        let lambdas: Vec<f64> = rows
+            .iter()
+            .map(point)
+            .filter(|p| p.1 == FIG3_EXPECTILE)
+            .map(|p| p.0)
+            .collect();
+        let ms: Vec<f64> = rows
+            .iter()
+            .map(point)
+            .filter(|p| p.0 == FIG3_LAMBDA)
+            .map(|p| p.1)
+            .collect();
+        assert_eq!(lambdas, [1e-4, 1e-3, 1e-2, 1e-1]);
+        assert_eq!(ms, [0.9, 0.5, 0.7, 0.99]);
+        assert_eq!(rows[1].name, "ReinboT (λ = 1e-3, m = 0.9)");
+        // The shared point trains exactly as Table 1's ReinboT (dense, full).
+        for preset in reinbot_core::Preset::ALL {
+            let t = reinbot_train::TrainConfig::for_preset(
+                *preset,
+                std::path::Path::new("data"),
+                std::path::Path::new("out"),
+            );
+            let loss = &t.model.loss;
+            assert_eq!((loss.rtg, loss.expectile), (FIG3_LAMBDA, FIG3_EXPECTILE));
+        }
     }
 }

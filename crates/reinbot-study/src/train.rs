@@ -27,8 +27,15 @@ fn stage_config(
     if let Some(m) = row.expectile {
         t.model.loss.expectile = m;
     }
+    if let Some(w) = row.outcome_weight {
+        t.model.loss.outcome = w;
+    }
+    if let Some(l) = row.rtg_weight {
+        t.model.loss.rtg = l;
+    }
     if let Some(r) = t.model.rtg.as_mut() {
         r.conditioning = row.conditioning;
+        r.hidden_to_actions = row.hidden_to_actions;
     }
     t.data.sources = row.sources.clone();
     t.stage = stage;

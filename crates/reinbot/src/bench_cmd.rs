@@ -15,6 +15,10 @@ pub enum BenchCommand {
     Table1(crate::study::StudyArgs),
     /// Table 2: ReinboT without each reward component and without the RTG branch.
     Table2(crate::study::StudyArgs),
+    /// Fig. 3: ReinboT (dense, full) under the RTG loss weight λ = 1e-4 … 1e-1 at m = 0.9 and
+    /// the expectile m = 0.5 … 0.99 at λ = 1e-3: average length and the RTG head's held-out R²
+    /// (fig3.md, fig3.png under --out, default runs/fig3; --seeds default: --seed alone).
+    Fig3(crate::study::StudyArgs),
     /// Fig. 5: ReinboT trained with expectile m = 0.5, 0.7, 0.9, 0.99; their predicted RTG
     /// against the dataset's in one histogram (runs/fig5/rtg_predicted_vs_data.png).
     Fig5(crate::study::StudyArgs),
@@ -148,6 +152,24 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             &args,
             "runs/table1",
         ),
+        BenchCommand::Fig3(args) => {
+            let rows = crate::study::select_rows(reinbot_study::fig3_rows(), &args.rows)?;
+            let cfg = args.config()?;
+            let seeds = if args.seeds.is_empty() {
+                vec![cfg.seed]
+            } else {
+                args.seeds.clone()
+            };
+            let out = args.out.clone().unwrap_or_else(|| "runs/fig3".into());
+            let o = reinbot_study::run_fig3(&rows, &cfg, &seeds, &out)?;
+            println!("{}", o.markdown);
+            println!(
+                "{:.0} s; fig3.md, fig3.png and each seed's runs in {}",
+                o.seconds,
+                out.display()
+            );
+            Ok(())
+        }
         BenchCommand::Fig5(args) => study(
             "Fig. 5: ReinboT under several expectiles m",
             reinbot_study::fig5_rows(),

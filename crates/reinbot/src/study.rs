@@ -54,7 +54,8 @@ pub struct StudyArgs {
     #[arg(long, value_delimiter = ',')]
     pub tasks: Vec<String>,
     /// Run only the rows whose name contains one of these (case-insensitive), separated by
-    /// commas, or by semicolons where a pattern holds a comma: `--rows "GR-1 (all;(dense, full)"`.
+    /// commas, or by semicolons where a pattern holds a comma: `--rows "GR-1 (all;(dense, full)"`;
+    /// a part of one row's name is taken whole: `--rows "(dense, full, value)"`.
     #[arg(long)]
     pub rows: Option<String>,
     /// Cameras the networks use: `none` (proprio + language; the simulator's drawer, door,
@@ -72,7 +73,7 @@ pub struct StudyArgs {
 }
 
 impl StudyArgs {
-    fn config(&self) -> Result<StudyConfig> {
+    pub fn config(&self) -> Result<StudyConfig> {
         Ok(StudyConfig {
             recipe: self.recipe.clone(),
             preset: self.preset,
@@ -107,8 +108,8 @@ pub fn study(title: &str, rows: Vec<Row>, args: &StudyArgs, default_out: &str) -
 /// The rows whose name contains one of `patterns` (`--rows`); an error listing every row's
 /// name when none does.
 pub fn select_rows(rows: Vec<Row>, patterns: &Option<String>) -> Result<Vec<Row>> {
-    let patterns = row_patterns(patterns.as_deref().unwrap_or(""));
     let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
+    let patterns = row_patterns(patterns.as_deref().unwrap_or(""), &names);
     reinbot_study::rows::select(rows, &patterns).ok_or_else(|| {
         anyhow::anyhow!(
             "--rows {patterns:?} matches none of the rows: {}",
@@ -117,9 +118,17 @@ pub fn select_rows(rows: Vec<Row>, patterns: &Option<String>) -> Result<Vec<Row>
     })
 }
 
-/// `--rows`' patterns: split on semicolons when there are any, else on commas.
-fn row_patterns(arg: &str) -> Vec<String> {
-    let separator = if arg.contains(';') { ';' } else { ',' };
+/// `--rows`' patterns: split on semicolons when there are any; else the whole argument where
+/// a row's name contains it (`--rows "(dense, full, value)"`), or its comma-separated parts.
+fn row_patterns(arg: &str, names: &[String]) -> Vec<String> {
+    let whole = arg.trim().to_lowercase();
+    let separator = if arg.contains(';') {
+        ';'
+    } else if !whole.is_empty() && names.iter().any(|n| n.to_lowercase().contains(&whole)) {
+        return vec![arg.trim().to_string()];
+    } else {
+        ','
+    };
     arg.split(separator)
         .map(str::trim)
         .filter(|p| !p.is_empty())
@@ -206,11 +215,20 @@ mod tests {
     use super::*;
 
     #[test]
-    fn row_patterns_split_on_semicolons_when_a_pattern_holds_a_comma() {
-        assert_eq!(row_patterns("GR-1,full)"), ["GR-1", "full)"]);
+    fn row_patterns_split_on_semicolons_or_commas_unless_the_whole_argument_names_a_row() {
+        let names: Vec<String> = reinbot_study::table1_rows()
+            .into_iter()
+            .map(|r| r.name)
+            .collect();
+        assert_eq!(row_patterns("GR-1,full)", &names), ["GR-1", "full)"]);
         assert_eq!(
-            row_patterns("GR-1 (all; (dense, full) ;"),
+            row_patterns("GR-1 (all; (dense, full) ;", &names),
             ["GR-1 (all", "(dense, full)"]
+        );
+        // One row's whole name, commas and all, is one pattern.
+        assert_eq!(
+            row_patterns("(dense, full, success)", &names),
+            ["(dense, full, success)"]
         );
         let rows = select_rows(
             reinbot_study::table1_rows(),

@@ -53,6 +53,13 @@ pub struct TrainArgs {
     /// With value conditioning: probability of zeroing a training window's return.
     #[arg(long)]
     value_dropout: Option<f64>,
+    /// The action decoder does not read ĝ_hidden (the RTG head becomes auxiliary; with value,
+    /// outcome or success conditioning the value is all it reads of the return).
+    #[arg(long)]
+    no_hidden_to_actions: bool,
+    /// Weight of the outcome loss with outcome or success conditioning [default: 1].
+    #[arg(long)]
+    outcome_weight: Option<f64>,
     /// How RWR weighs the action loss by the discounted return [default: return].
     #[arg(long, value_enum)]
     rwr_weighting: Option<RwrWeighting>,
@@ -151,6 +158,12 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
         if let Some(p) = args.value_dropout {
             r.value_dropout = p;
         }
+        if args.no_hidden_to_actions {
+            r.hidden_to_actions = false;
+        }
+    }
+    if let Some(w) = args.outcome_weight {
+        cfg.model.loss.outcome = w;
     }
     if let Some(s) = args.seed {
         cfg.seed = s;
