@@ -50,12 +50,7 @@ pub fn run_seeded_study(
             seed,
             ..cfg.clone()
         };
-        per_seed.push(run_study(
-            title,
-            rows,
-            &cfg,
-            &out.join(format!("seed-{seed}")),
-        )?);
+        per_seed.push(run_study(title, rows, &cfg, &seed_dir(out, seed))?);
     }
     let pooled: Vec<SeededRow> = rows
         .iter()
@@ -92,6 +87,11 @@ pub fn run_seeded_study(
     let path = out.join("table.json");
     std::fs::write(&path, to_json(&outcome)).map_err(io_error(&path))?;
     Ok(outcome)
+}
+
+/// Where a seeded study keeps one seed's dataset and runs.
+pub(crate) fn seed_dir(out: &Path, seed: u64) -> std::path::PathBuf {
+    out.join(format!("seed-{seed}"))
 }
 
 /// One line per row: the pooled success rates of 1..`chain_len` chained tasks, the average

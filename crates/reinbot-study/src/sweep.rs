@@ -7,6 +7,7 @@ use reinbot_core::plot::{SweepPanel, sweep_figure};
 use serde::Serialize;
 
 use crate::rows::{FIG3_EXPECTILE, FIG3_LAMBDA};
+use crate::seeds::seed_dir;
 use crate::{Row, StudyConfig, StudyError, io_error, run_seeded_study, slug, to_json};
 
 /// One point of the sweep, pooled over the seeds.
@@ -43,7 +44,7 @@ pub fn run_fig3(
         .map(|(row, r)| {
             let fits: Vec<f64> = seeds
                 .iter()
-                .filter_map(|s| final_rtg_r2(&out.join(format!("seed-{s}")).join(slug(&row.name))))
+                .filter_map(|s| final_rtg_r2(&seed_dir(out, *s).join(slug(&row.name))))
                 .collect();
             SweepPoint {
                 name: row.name.clone(),
