@@ -51,7 +51,8 @@ run_target() {
 
 if [[ "${1:-}" == "--smoke" ]]; then
   runs=${2:-2000}
-  # A fixed seed: the same checkout smokes the same inputs, so CI is not a lottery.
+  # A fixed seed rather than the clock's, so that one run's mutations are not a draw of their
+  # own (coverage can still differ a little between machines: temporary paths differ).
   for t in "${TARGETS[@]}"; do run_target "$t" -runs="$runs" -seed=1; done
   exit 0
 fi

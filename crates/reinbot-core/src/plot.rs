@@ -286,7 +286,6 @@ pub fn histogram_figure(
 pub struct SweepPanel {
     pub title: String,
     pub xlabel: String,
-    pub ylabel: String,
     /// In setting order.
     pub points: Vec<PlotPoint>,
 }
@@ -321,7 +320,7 @@ pub fn sweep_figure(title: &str, panels: &[SweepPanel]) -> Image {
             xlim: (xlo - pad, xhi + pad),
             ylim: (ylo, yhi + (yhi - ylo).max(1e-9) * 0.1),
         };
-        p.axes(&mut c, &sp.title, &sp.xlabel, &sp.ylabel);
+        p.axes(&mut c, &sp.title, &sp.xlabel, "");
         let colour = PALETTE[0];
         for pair in sp.points.windows(2) {
             let (a, b) = (pair[0], pair[1]);
@@ -376,7 +375,6 @@ mod tests {
         let panel = |points| SweepPanel {
             title: "average length".into(),
             xlabel: "log10 λ".into(),
-            ylabel: String::new(),
             points,
         };
         let fig = sweep_figure(

@@ -124,7 +124,6 @@ fn panels(points: &[SweepPoint]) -> Vec<SweepPanel> {
                     "m (λ = 1e-3)"
                 }
                 .into(),
-                ylabel: String::new(),
                 points: line,
             });
         }
