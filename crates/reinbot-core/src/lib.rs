@@ -18,8 +18,8 @@ pub use image::Image;
 pub use processor::Processor;
 pub use vocab::{
     CameraRole, ChunkExecution, FailureMode, PerComponent, Preset, RewardComponent, RewardMode,
-    RewardPreset, RtgConditioning, RtgScale, RwrWeighting, Source, Stage, Suite, UnknownName,
-    Variant,
+    RewardPreset, RtgConditioning, RtgScale, RwrWeighting, SceneName, Source, Stage, Suite,
+    UnknownName, Variant,
 };
 
 /// Errors from writing images.

@@ -298,6 +298,26 @@ impl Suite {
 }
 
 vocabulary! {
+    /// The four table layouts, as CALVIN's environments A–D: the same objects, with the
+    /// cabinet and sliding door, the drawer, the button and LED and the switch and bulb in
+    /// other places, and another table look. Training on some and evaluating on another is
+    /// CALVIN's ABC→D split.
+    "scene", pub enum SceneName {
+        A = "A": "cabinet back left, switch back centre, drawer right, button front right; wooden table",
+        B = "B": "A mirrored: cabinet back right, drawer left, button front left; grey striped table",
+        C = "C": "as A with the drawer 5 cm forward and the button front left; blue table",
+        D = "D": "as B with the drawer 5 cm forward and the button front right; dark checkered table",
+    }
+}
+
+impl Default for SceneName {
+    /// Scene A, the layout every dataset had before there were four.
+    fn default() -> Self {
+        SceneName::A
+    }
+}
+
+vocabulary! {
     /// Where an episode came from. Mixed-quality training keys on it.
     "data source", pub enum Source {
         Expert = "expert": "scripted expert with an instruction",

@@ -279,6 +279,7 @@ pub fn import(
             noise: 0.0,
             success: true,
             subgoals: Vec::new(),
+            ..EpisodeMeta::default()
         };
         writer.add(&read_range(dir, a.start, a.end, &a.instruction, meta)?)?;
         tick(i + 1, total);
@@ -290,6 +291,7 @@ pub fn import(
             noise: 0.0,
             success: true,
             subgoals: Vec::new(),
+            ..EpisodeMeta::default()
         };
         writer.add(&read_range(dir, *s, *e, "", meta)?)?;
         tick(annotations.len() + j + 1, total);

@@ -12,7 +12,7 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use reinbot_core::FailureMode;
+use reinbot_core::{FailureMode, SceneName};
 use reinbot_sim::{
     ACTION_DIM, ChainSampler, Env, ExpertEpisode, ExpertStyle, SimConfig, Task, prepare,
     run_expert, run_failure,
@@ -36,6 +36,14 @@ pub struct Recipe {
     /// Simulator settings (defaults when absent).
     #[serde(default)]
     pub sim: SimConfig,
+    /// Table layouts every part is collected in, each part's counts once per scene (empty:
+    /// `sim.scene` alone). CALVIN's split: `["A", "B", "C"]`, evaluation on D.
+    #[serde(default)]
+    pub scenes: Vec<SceneName>,
+    /// Where the noisy rollouts and the scripted failures are collected instead (empty: as
+    /// `scenes`). The paper's low-quality data comes from the evaluation scene: `["D"]`.
+    #[serde(default)]
+    pub low_quality_scenes: Vec<SceneName>,
     /// Task names to collect (empty: all).
     #[serde(default)]
     pub tasks: Vec<String>,
@@ -99,6 +107,8 @@ impl Recipe {
         let base = Recipe {
             seed: 0,
             sim: SimConfig::default(),
+            scenes: Vec::new(),
+            low_quality_scenes: Vec::new(),
             tasks: Vec::new(),
             expert_per_task: 0,
             sloppiness: default_sloppiness(),
@@ -229,16 +239,21 @@ impl Recipe {
                 "recipe field `play_episode_len`: must be at least 1".into(),
             ));
         }
+        let (clean, low) = (self.scene_list().len(), self.low_quality_scene_list().len());
         let per_task = [
-            Some(self.expert_per_task),
-            self.noisy_per_task.checked_mul(self.noise_levels.len()),
-            self.failed_per_task.checked_mul(self.failure_modes.len()),
+            self.expert_per_task.checked_mul(clean),
+            self.noisy_per_task
+                .checked_mul(self.noise_levels.len())
+                .and_then(|n| n.checked_mul(low)),
+            self.failed_per_task
+                .checked_mul(self.failure_modes.len())
+                .and_then(|n| n.checked_mul(low)),
         ];
         let count = per_task
             .into_iter()
             .try_fold(0usize, |sum, n| sum.checked_add(n?.checked_mul(tasks)?))
-            .and_then(|n| n.checked_add(self.expert_chains))
-            .and_then(|n| n.checked_add(self.play_chains))
+            .and_then(|n| n.checked_add(self.expert_chains.checked_mul(clean)?))
+            .and_then(|n| n.checked_add(self.play_chains.checked_mul(clean)?))
             .filter(|n| *n <= Recipe::MAX_JOBS);
         count.ok_or_else(|| {
             DataError::Invalid(format!(
@@ -246,6 +261,24 @@ impl Recipe {
                 Recipe::MAX_JOBS
             ))
         })
+    }
+
+    /// The scenes the clean parts (expert demos and chains, play) are collected in.
+    pub fn scene_list(&self) -> Vec<SceneName> {
+        if self.scenes.is_empty() {
+            vec![self.sim.scene]
+        } else {
+            self.scenes.clone()
+        }
+    }
+
+    /// The scenes the noisy rollouts and scripted failures are collected in.
+    pub fn low_quality_scene_list(&self) -> Vec<SceneName> {
+        if self.low_quality_scenes.is_empty() {
+            self.scene_list()
+        } else {
+            self.low_quality_scenes.clone()
+        }
     }
 
     /// The most collection jobs one recipe may ask for.
@@ -269,40 +302,68 @@ impl Recipe {
         let count = self.job_count()?;
         let tasks = self.task_list()?;
         let mut jobs = Vec::with_capacity(count);
-        for t in &tasks {
-            for _ in 0..self.expert_per_task {
-                jobs.push(Job::Demo {
-                    task: *t,
-                    noise: 0.0,
+        let (clean, low) = (self.scene_list(), self.low_quality_scene_list());
+        for &scene in &clean {
+            for t in &tasks {
+                for _ in 0..self.expert_per_task {
+                    let work = Work::Demo {
+                        task: *t,
+                        noise: 0.0,
+                    };
+                    jobs.push(Job { scene, work });
+                }
+            }
+        }
+        for &scene in &low {
+            for &noise in &self.noise_levels {
+                for t in &tasks {
+                    for _ in 0..self.noisy_per_task {
+                        let work = Work::Demo { task: *t, noise };
+                        jobs.push(Job { scene, work });
+                    }
+                }
+            }
+            for &mode in &self.failure_modes {
+                for t in &tasks {
+                    for _ in 0..self.failed_per_task {
+                        let work = Work::Failure { task: *t, mode };
+                        jobs.push(Job { scene, work });
+                    }
+                }
+            }
+        }
+        // Chains are numbered across scenes, so that each scene records other chains.
+        for (k, &scene) in clean.iter().enumerate() {
+            for c in 0..self.expert_chains {
+                let chain = (k * self.expert_chains + c) as u64;
+                jobs.push(Job {
+                    scene,
+                    work: Work::Chain { chain },
                 });
             }
         }
-        for &noise in &self.noise_levels {
-            for t in &tasks {
-                for _ in 0..self.noisy_per_task {
-                    jobs.push(Job::Demo { task: *t, noise });
-                }
+        for (k, &scene) in clean.iter().enumerate() {
+            for c in 0..self.play_chains {
+                let chain = (k * self.play_chains + c) as u64;
+                jobs.push(Job {
+                    scene,
+                    work: Work::Play { chain },
+                });
             }
-        }
-        for &mode in &self.failure_modes {
-            for t in &tasks {
-                for _ in 0..self.failed_per_task {
-                    jobs.push(Job::Failure { task: *t, mode });
-                }
-            }
-        }
-        for c in 0..self.expert_chains {
-            jobs.push(Job::Chain { chain: c as u64 });
-        }
-        for c in 0..self.play_chains {
-            jobs.push(Job::Play { chain: c as u64 });
         }
         Ok(jobs)
     }
 }
 
+/// One collection job: what to record, and in which scene.
 #[derive(Debug, Clone, Copy)]
-enum Job {
+struct Job {
+    scene: SceneName,
+    work: Work,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Work {
     Demo { task: Task, noise: f32 },
     Failure { task: Task, mode: FailureMode },
     Chain { chain: u64 },
@@ -373,6 +434,7 @@ pub struct CollectSummary {
 
 /// Records one step: the observation before the action, and the action.
 struct Recorder {
+    scene: SceneName,
     state: Vec<f32>,
     env_state: Vec<f32>,
     actions: Vec<f32>,
@@ -381,8 +443,9 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn new() -> Self {
+    fn new(scene: SceneName) -> Self {
         Self {
+            scene,
             state: Vec::new(),
             env_state: Vec::new(),
             actions: Vec::new(),
@@ -467,6 +530,7 @@ fn task_episode(
         noise,
         success: out.success,
         subgoals: out.boundaries.iter().map(|b| b.step).collect(),
+        scene: rec.scene,
     };
     rec.episode(steps.start, steps.end, instruction, meta)
 }
@@ -480,11 +544,11 @@ fn run_job(
     let mut rng =
         ChaCha8Rng::seed_from_u64(recipe.seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let ep_len = env.config().ep_len;
-    match job {
-        Job::Demo { task, noise } => {
+    match job.work {
+        Work::Demo { task, noise } => {
             prepare(env, task, rng.random())?;
             let style = ExpertStyle::sample(&mut rng, recipe.sloppiness, noise);
-            let mut rec = Recorder::new();
+            let mut rec = Recorder::new(job.scene);
             let out = run_expert(env, task, style, rng.random(), ep_len, false, |env, a| {
                 rec.record(env, a)
             })?;
@@ -504,10 +568,10 @@ fn run_job(
                 &mut rng,
             )])
         }
-        Job::Failure { task, mode } => {
+        Work::Failure { task, mode } => {
             prepare(env, task, rng.random())?;
             let style = ExpertStyle::sample(&mut rng, recipe.sloppiness, 0.0);
-            let mut rec = Recorder::new();
+            let mut rec = Recorder::new(job.scene);
             let out = run_failure(env, task, mode, style, rng.random(), ep_len, |env, a| {
                 rec.record(env, a)
             })?;
@@ -522,16 +586,17 @@ fn run_job(
                 &mut rng,
             )])
         }
-        Job::Chain { chain } => {
+        Work::Chain { chain } => {
             let sampler = ChainSampler::with_tasks(
                 recipe.seed ^ EXPERT_CHAIN_SEED,
                 env.config().variation.distractors as usize,
                 &recipe.tasks,
                 CHAIN_LEN,
             )
-            .map_err(|e| DataError::Invalid(format!("recipe field `expert_chains`: {e}")))?;
+            .map_err(|e| DataError::Invalid(format!("recipe field `expert_chains`: {e}")))?
+            .in_scene(job.scene);
             let chain = sampler.chain(chain);
-            let mut rec = Recorder::new();
+            let mut rec = Recorder::new(job.scene);
             let (parts, _) = run_chain(recipe, env, &chain, &mut rng, &mut rec)?;
             Ok(parts
                 .iter()
@@ -555,13 +620,14 @@ fn run_job(
                 })
                 .collect())
         }
-        Job::Play { chain } => {
+        Work::Play { chain } => {
             let sampler = ChainSampler::new(
                 recipe.seed ^ PLAY_CHAIN_SEED,
                 env.config().variation.distractors as usize,
-            );
+            )
+            .in_scene(job.scene);
             let chain = sampler.chain(chain);
-            let mut rec = Recorder::new();
+            let mut rec = Recorder::new(job.scene);
             let (parts, all_ok) = run_chain(recipe, env, &chain, &mut rng, &mut rec)?;
             let subgoals: Vec<u32> = parts
                 .iter()
@@ -583,6 +649,7 @@ fn run_job(
                     noise: 0.0,
                     success: all_ok,
                     subgoals: local,
+                    scene: job.scene,
                 };
                 if b - a >= 2 {
                     episodes.push(rec.episode(a, b, String::new(), meta));
@@ -591,6 +658,36 @@ fn run_job(
             }
             Ok(episodes)
         }
+    }
+}
+
+/// A worker's environments, one per scene it has met (an environment keeps its layout).
+struct SceneEnvs {
+    sim: SimConfig,
+    envs: Vec<(SceneName, Env)>,
+}
+
+impl SceneEnvs {
+    fn new(sim: &SimConfig) -> Self {
+        Self {
+            sim: sim.clone(),
+            envs: Vec::new(),
+        }
+    }
+    fn get(&mut self, scene: SceneName) -> &mut Env {
+        let at = match self.envs.iter().position(|(s, _)| *s == scene) {
+            Some(at) => at,
+            None => {
+                let sim = SimConfig {
+                    scene,
+                    ..self.sim.clone()
+                };
+                let env = Env::new(sim).expect("sim config validated above");
+                self.envs.push((scene, env));
+                self.envs.len() - 1
+            }
+        };
+        &mut self.envs[at].1
     }
 }
 
@@ -629,8 +726,8 @@ pub fn collect(
                 .par_iter()
                 .enumerate()
                 .map_init(
-                    || Env::new(recipe.sim.clone()).expect("sim config validated above"),
-                    |env, (i, job)| run_job(recipe, env, *job, b * batch + i),
+                    || SceneEnvs::new(&recipe.sim),
+                    |envs, (i, job)| run_job(recipe, envs.get(job.scene), *job, b * batch + i),
                 )
                 .collect()
         });

@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use reinbot_core::Image;
+use reinbot_core::{Image, SceneName};
 use serde::{Deserialize, Serialize};
 
 use crate::DataError;
@@ -25,6 +25,9 @@ pub struct EpisodeMeta {
     /// Recorded sub-goal steps (ground truth for the sub-goal detector), when known.
     #[serde(default)]
     pub subgoals: Vec<u32>,
+    /// The simulator's table layout the episode was recorded in (A for imported data).
+    #[serde(default)]
+    pub scene: SceneName,
 }
 
 impl Default for EpisodeMeta {
@@ -35,6 +38,7 @@ impl Default for EpisodeMeta {
             noise: 0.0,
             success: false,
             subgoals: Vec::new(),
+            scene: SceneName::A,
         }
     }
 }

@@ -2,6 +2,7 @@
 
 use std::collections::BTreeMap;
 
+use reinbot_core::{SceneName, Source};
 use serde::Serialize;
 
 use crate::DataError;
@@ -20,8 +21,22 @@ pub struct DatasetSummary {
     pub annotated: BTreeMap<String, usize>,
     /// Fraction of episodes that succeeded.
     pub success_rate: f64,
+    /// Episodes, frames, annotated episodes and successes of each source in each scene.
+    pub parts: Vec<PartSummary>,
     /// Feature → dtype and shape.
     pub features: BTreeMap<String, String>,
+}
+
+/// One source's episodes in one scene.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PartSummary {
+    pub source: Source,
+    pub scene: SceneName,
+    pub episodes: usize,
+    pub frames: usize,
+    /// Of them, with an instruction.
+    pub annotated: usize,
+    pub success_rate: f64,
 }
 
 pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
@@ -34,12 +49,33 @@ pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
     }
     let mut annotated = BTreeMap::new();
     let flags = ds.success_flags()?;
+    // (source, scene) -> episodes, frames, annotated, successes
+    let mut parts: BTreeMap<(Source, SceneName), [usize; 4]> = BTreeMap::new();
     for (i, e) in ds.episodes().iter().enumerate() {
-        let source = ds.episode_meta(i).source.name().to_string();
+        let meta = ds.episode_meta(i);
+        let source = meta.source.name().to_string();
         *sources.entry(source.clone()).or_insert(0) += 1;
         let labelled = e.tasks.first().is_some_and(|t| !t.is_empty());
         *annotated.entry(source).or_insert(0) += labelled as usize;
+        let part = parts.entry((meta.source, meta.scene)).or_default();
+        part[0] += 1;
+        part[1] += e.length;
+        part[2] += labelled as usize;
+        part[3] += flags.get(i).copied().unwrap_or(false) as usize;
     }
+    let parts = parts
+        .into_iter()
+        .map(
+            |((source, scene), [episodes, frames, annotated, successes])| PartSummary {
+                source,
+                scene,
+                episodes,
+                frames,
+                annotated,
+                success_rate: successes as f64 / episodes.max(1) as f64,
+            },
+        )
+        .collect();
     let features = ds
         .features()
         .iter()
@@ -53,6 +89,7 @@ pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
         sources,
         annotated,
         success_rate: flags.iter().filter(|s| **s).count() as f64 / flags.len().max(1) as f64,
+        parts,
         features,
     })
 }

@@ -314,3 +314,50 @@ fn expert_chains_store_each_subtask_as_an_annotated_demo_from_where_the_last_one
     assert_eq!(from_home, 2, "each chain starts at home, once");
     assert!(elsewhere >= 6, "{elsewhere} subtasks start away from home");
 }
+
+#[test]
+fn recipe_parts_are_collected_in_their_scenes_and_recorded_with_them() {
+    use reinbot_core::SceneName::{A, C, D};
+    let recipe = Recipe {
+        tasks: vec!["open_drawer".into(), "turn_on_led".into()],
+        expert_per_task: 1,
+        noisy_per_task: 1,
+        noise_levels: vec![0.1],
+        failed_per_task: 0,
+        play_chains: 1,
+        play_episode_len: 400,
+        scenes: vec![A, C],
+        low_quality_scenes: vec![D],
+        ..Recipe::builtin("tiny").unwrap()
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    collect(&recipe, &root, 2, false, &|_, _| {}).unwrap();
+    let ds = LeRobotDataset::open(&root).unwrap();
+    let metas: Vec<_> = (0..ds.num_episodes()).map(|i| ds.episode_meta(i)).collect();
+    let count = |source: Source, scene| {
+        metas
+            .iter()
+            .filter(|m| m.source == source && m.scene == scene)
+            .count()
+    };
+    // Two tasks, one clean demo each, in A and in C; the noisy ones only in D.
+    assert_eq!((count(Source::Expert, A), count(Source::Expert, C)), (2, 2));
+    assert_eq!(count(Source::Expert, D), 0);
+    let noisy_in_d = metas
+        .iter()
+        .filter(|m| m.scene == D && m.noise > 0.0)
+        .count();
+    assert_eq!(noisy_in_d, 2);
+    assert!(metas.iter().all(|m| m.noise == 0.0 || m.scene == D));
+    // One play chain per clean scene.
+    assert!(count(Source::Play, A) >= 1 && count(Source::Play, C) >= 1);
+    let summary = summarise(&ds).unwrap();
+    let in_d: usize = summary
+        .parts
+        .iter()
+        .filter(|p| p.scene == D)
+        .map(|p| p.episodes)
+        .sum();
+    assert_eq!(in_d, 2);
+}

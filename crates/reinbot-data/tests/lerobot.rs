@@ -220,6 +220,7 @@ fn generated_episode(i: usize, len: usize) -> Episode {
         noise: 0.05 * i as f32,
         success: i % 2 == 0,
         subgoals: vec![3, 7, len as u32 - 1],
+        scene: [reinbot_core::SceneName::A, reinbot_core::SceneName::D][i % 2],
     };
     let mut ep = Episode::new(if i % 3 == 2 { "" } else { "open the drawer" }, meta);
     let f = |k: usize| {

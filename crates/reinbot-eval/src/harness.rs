@@ -11,7 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use reinbot_core::{Image, Suite};
+use reinbot_core::{Image, SceneName, Suite};
 use reinbot_sim::chain::ChainSampler;
 use reinbot_sim::config::{SimConfig, Variation};
 use reinbot_sim::env::Env;
@@ -29,6 +29,9 @@ pub struct EvalConfig {
     /// Steps per subtask (CALVIN: 360 at 30 Hz; our 20 Hz sim: 240).
     pub ep_len: u32,
     pub suite: Suite,
+    /// The table layout chains run in (CALVIN's ABC→D: train on A–C, evaluate on D).
+    #[serde(default)]
+    pub scene: SceneName,
     /// Environments stepped together.
     pub envs: usize,
     /// GIFs of the first this many chains (static camera).
@@ -57,6 +60,7 @@ impl Default for EvalConfig {
             seed: 0,
             ep_len: 240,
             suite: Suite::Standard,
+            scene: SceneName::A,
             envs: 16,
             gifs: 0,
             gif_dir: None,
@@ -71,6 +75,8 @@ impl Default for EvalConfig {
 pub struct EvalResults {
     pub policy: String,
     pub suite: Suite,
+    #[serde(default)]
+    pub scene: SceneName,
     pub seed: u64,
     pub chains: usize,
     /// The tasks chains were drawn from (empty: all).
@@ -126,6 +132,7 @@ pub fn evaluate(
     let sim = SimConfig {
         variation,
         ep_len: cfg.ep_len,
+        scene: cfg.scene,
         ..sim.clone()
     };
     let heldout = cfg.suite.heldout_instructions();
@@ -135,7 +142,8 @@ pub fn evaluate(
         &cfg.tasks,
         cfg.chain_len,
     )
-    .map_err(|e| EvalError::Config(format!("evaluation tasks: {e}")))?;
+    .map_err(|e| EvalError::Config(format!("evaluation tasks: {e}")))?
+    .in_scene(cfg.scene);
     let n_envs = cfg.envs.clamp(1, cfg.chains.max(1));
     let mut envs: Vec<Env> = (0..n_envs)
         .map(|_| Env::new(sim.clone()))
@@ -284,6 +292,7 @@ pub fn evaluate(
     Ok(EvalResults {
         policy: name.into(),
         suite: cfg.suite,
+        scene: cfg.scene,
         seed: cfg.seed,
         chains: report.chains,
         tasks: cfg.tasks.clone(),
@@ -305,10 +314,13 @@ pub fn evaluate(
 /// The CALVIN table: one row per result.
 pub fn table(results: &[EvalResults]) -> String {
     let mut s = String::from(
-        "| policy | suite | chains | 1 | 2 | 3 | 4 | 5 | avg len (95% CI) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| policy | scene | suite | chains | 1 | 2 | 3 | 4 | 5 | avg len (95% CI) |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in results {
-        s.push_str(&format!("| {} | {} | {} |", r.policy, r.suite, r.chains));
+        s.push_str(&format!(
+            "| {} | {} | {} | {} |",
+            r.policy, r.scene, r.suite, r.chains
+        ));
         for v in &r.chain_sr {
             s.push_str(&format!(" {:.1}% |", v * 100.0));
         }
@@ -361,6 +373,7 @@ pub fn pool_seeds(results: &[EvalResults]) -> Option<EvalResults> {
     Some(EvalResults {
         policy: first.policy.clone(),
         suite: first.suite,
+        scene: first.scene,
         seed: first.seed,
         chains,
         tasks: first.tasks.clone(),

@@ -37,6 +37,22 @@ fn the_expert_through_the_harness_scores_at_least_4_5() {
 }
 
 #[test]
+fn chains_run_in_the_scene_asked_for() {
+    let cfg = EvalConfig {
+        chains: 8,
+        envs: 4,
+        seed: 2,
+        scene: reinbot_core::SceneName::D,
+        ..Default::default()
+    };
+    let mut policy = ExpertPolicy::new(cfg.envs);
+    let r = evaluate(&mut policy, "expert", &SimConfig::default(), &cfg).unwrap();
+    assert_eq!(r.scene, reinbot_core::SceneName::D);
+    assert!(r.avg_seq_len >= 4.5, "expert in scene D: {}", r.avg_seq_len);
+    assert!(reinbot_eval::table(&[r]).contains("| expert | D |"));
+}
+
+#[test]
 fn a_random_network_scores_about_zero() {
     let model = ModelConfig::for_preset(reinbot_model::Preset::Tiny);
     let device = Device::flex();
@@ -108,6 +124,7 @@ fn pooling_seeds_averages_over_every_chain() {
         EvalResults {
             policy: "p".into(),
             suite: reinbot_eval::Suite::Standard,
+            scene: reinbot_core::SceneName::A,
             seed,
             chains,
             tasks: Vec::new(),

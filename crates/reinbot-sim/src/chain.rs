@@ -6,6 +6,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::layout::{Layout, SceneName};
 use crate::scene::BlockId;
 use crate::state::{InitialState, Place, Symbolic};
 use crate::tasks::Task;
@@ -86,6 +87,8 @@ pub struct ChainSampler {
     pub len: usize,
     pub distractors: usize,
     pub tasks: Vec<Task>,
+    /// Where blocks may start (the scene's block region).
+    pub layout: &'static Layout,
 }
 
 impl ChainSampler {
@@ -95,7 +98,14 @@ impl ChainSampler {
             len: 5,
             distractors,
             tasks: Task::all(),
+            layout: Layout::of(SceneName::A),
         }
+    }
+
+    /// The same chains' tasks, with start states drawn in `scene`'s layout.
+    pub fn in_scene(mut self, scene: SceneName) -> Self {
+        self.layout = Layout::of(scene);
+        self
     }
 
     /// Chains of `len` tasks (CALVIN: 5) drawn from `names` only (as `reinbot sim tasks`
@@ -122,7 +132,7 @@ impl ChainSampler {
             .collect::<Result<_, _>>()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let feasible = (0..200).any(|_| {
-            let initial = InitialState::sample(&mut rng, distractors);
+            let initial = InitialState::sample(&mut rng, sampler.layout, distractors);
             sample_chain(
                 &mut rng,
                 &symbolic_of(&initial),
@@ -145,7 +155,7 @@ impl ChainSampler {
         let mut rng =
             ChaCha8Rng::seed_from_u64(self.seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         loop {
-            let initial = InitialState::sample(&mut rng, self.distractors);
+            let initial = InitialState::sample(&mut rng, self.layout, self.distractors);
             if let Some(tasks) =
                 sample_chain(&mut rng, &symbolic_of(&initial), &self.tasks, self.len)
             {
@@ -165,6 +175,22 @@ impl ChainSampler {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn chains_in_a_scene_start_with_the_blocks_in_its_block_region() {
+        for &scene in SceneName::ALL {
+            let layout = Layout::of(scene);
+            let sampler = ChainSampler::new(5, 0).in_scene(scene);
+            for i in 0..20 {
+                for b in sampler.chain(i).initial.blocks {
+                    let inside = (layout.block_region_x[0]..=layout.block_region_x[1])
+                        .contains(&b[0])
+                        && (layout.block_region_y[0]..=layout.block_region_y[1]).contains(&b[1]);
+                    assert!(inside, "scene {scene}, chain {i}: block at {b:?}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn a_task_subset_gives_chains_of_those_tasks_or_an_error() {

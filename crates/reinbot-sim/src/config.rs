@@ -1,6 +1,8 @@
 //! Simulator configuration: a serde struct so it can live in a TOML file next to a dataset.
 
-use reinbot_core::Suite;
+use reinbot_core::{SceneName, Suite};
+
+use crate::layout::Layout;
 use serde::{Deserialize, Serialize};
 
 /// Everything that shapes how the simulator behaves. `SimConfig::default()` is the setting
@@ -24,6 +26,8 @@ pub struct SimConfig {
     pub gripper_camera: [u32; 2],
     /// Steps each subtask gets in a chain evaluation (CALVIN: 360 at 30 Hz = 12 s).
     pub ep_len: u32,
+    /// Which table layout (CALVIN's environments A–D).
+    pub scene: SceneName,
     /// Look of the scene (out-of-distribution variations).
     pub variation: Variation,
 }
@@ -39,6 +43,7 @@ impl Default for SimConfig {
             static_camera: [96, 96],
             gripper_camera: [64, 64],
             ep_len: 240,
+            scene: SceneName::A,
             variation: Variation::default(),
         }
     }
@@ -48,9 +53,12 @@ impl Default for SimConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Variation {
-    /// Table colour, RGB in [0, 1].
-    pub table_color: [f32; 3],
-    pub table_texture: TableTexture,
+    /// Table colour, RGB in [0, 1], instead of the scene's own.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub table_color: Option<[f32; 3]>,
+    /// Table texture instead of the scene's own.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub table_texture: Option<TableTexture>,
     /// Number of distractor objects placed on the table (0 = none).
     pub distractors: u32,
     /// Unseen block colours and shapes (cylinders instead of boxes).
@@ -60,8 +68,8 @@ pub struct Variation {
 impl Default for Variation {
     fn default() -> Self {
         Self {
-            table_color: [0.72, 0.58, 0.42],
-            table_texture: TableTexture::Plain,
+            table_color: None,
+            table_texture: None,
             distractors: 0,
             unseen_objects: false,
         }
@@ -84,8 +92,8 @@ impl Variation {
         match suite {
             Suite::Standard | Suite::UnseenInstructions => base,
             Suite::Background => Self {
-                table_color: [0.35, 0.45, 0.55],
-                table_texture: TableTexture::Checker,
+                table_color: Some([0.35, 0.45, 0.55]),
+                table_texture: Some(TableTexture::Checker),
                 ..base
             },
             Suite::Distractors => Self {
@@ -101,6 +109,11 @@ impl Variation {
 }
 
 impl SimConfig {
+    /// Where the fixtures of the configured scene stand.
+    pub fn layout(&self) -> &'static Layout {
+        Layout::of(self.scene)
+    }
+
     pub fn physics_dt(&self) -> f32 {
         1.0 / (self.control_hz * self.substeps as f32)
     }

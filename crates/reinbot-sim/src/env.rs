@@ -72,9 +72,10 @@ impl Env {
         cfg.validate()?;
         let initial = InitialState::sample(
             &mut ChaCha8Rng::seed_from_u64(0),
+            cfg.layout(),
             cfg.variation.distractors as usize,
         );
-        let scene = Scene::build(&cfg.variation, cfg.physics_dt());
+        let scene = Scene::build(cfg.layout(), &cfg.variation, cfg.physics_dt());
         let mut env = Self {
             cfg,
             scene,
@@ -100,7 +101,11 @@ impl Env {
     /// Starts a new episode from a start state drawn with `seed`.
     pub fn reset(&mut self, seed: u64) -> Observation {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let initial = InitialState::sample(&mut rng, self.cfg.variation.distractors as usize);
+        let initial = InitialState::sample(
+            &mut rng,
+            self.cfg.layout(),
+            self.cfg.variation.distractors as usize,
+        );
         self.reset_to(&initial);
         self.observe(false)
     }
@@ -108,7 +113,11 @@ impl Env {
     /// Starts a new episode from a given start state. The physics world is rebuilt, so an
     /// episode depends only on its start state and its actions.
     pub fn reset_to(&mut self, initial: &InitialState) {
-        self.scene = Scene::build(&self.cfg.variation, self.cfg.physics_dt());
+        self.scene = Scene::build(
+            self.cfg.layout(),
+            &self.cfg.variation,
+            self.cfg.physics_dt(),
+        );
         self.tcp = v3(HOME_TCP);
         self.yaw = 0.0;
         self.width = GRIPPER_MAX_WIDTH;
@@ -118,6 +127,7 @@ impl Env {
         self.button_latched = false;
         self.steps = 0;
         self.initial = initial.clone();
+        let layout = self.cfg.layout();
         let scene = &mut self.scene;
         let f = scene.furniture;
         let set_translation = |scene: &mut Scene, body: RigidBodyHandle, t: Vec3| {
@@ -128,15 +138,15 @@ impl Env {
         } else {
             0.0
         };
-        set_translation(scene, f.slider, v3(SLIDER_ORIGIN) + Vec3::X * slider);
+        set_translation(scene, f.slider, v3(layout.slider_origin) + Vec3::X * slider);
         let drawer = if initial.drawer_open {
             DRAWER_TRAVEL
         } else {
             0.0
         };
-        set_translation(scene, f.drawer, v3(DRAWER_ORIGIN) - Vec3::Y * drawer);
+        set_translation(scene, f.drawer, v3(layout.drawer_origin) - Vec3::Y * drawer);
         let switch = if initial.bulb { SWITCH_TRAVEL } else { 0.0 };
-        set_translation(scene, f.switch, v3(SWITCH_ORIGIN) + Vec3::X * switch);
+        set_translation(scene, f.switch, v3(layout.switch_origin) + Vec3::X * switch);
         for (i, b) in initial.blocks.iter().enumerate() {
             let solid = scene.block_solids[i];
             let mut pos = Vec3::new(b[0], b[1], solid.half_height() + 0.001);
@@ -403,16 +413,19 @@ impl Env {
         self.scene.world.bodies[body].translation()
     }
     fn slider_position(&self) -> f32 {
-        self.body_translation(self.scene.furniture.slider).x - SLIDER_ORIGIN[0]
+        let layout = self.cfg.layout();
+        self.body_translation(self.scene.furniture.slider).x - layout.slider_origin[0]
     }
     fn drawer_position(&self) -> f32 {
-        DRAWER_ORIGIN[1] - self.body_translation(self.scene.furniture.drawer).y
+        let layout = self.cfg.layout();
+        layout.drawer_origin[1] - self.body_translation(self.scene.furniture.drawer).y
     }
     fn button_position(&self) -> f32 {
         self.body_translation(self.scene.furniture.button).z - BUTTON_CAP_REST_Z
     }
     fn switch_position(&self) -> f32 {
-        self.body_translation(self.scene.furniture.switch).x - SWITCH_ORIGIN[0]
+        let layout = self.cfg.layout();
+        self.body_translation(self.scene.furniture.switch).x - layout.switch_origin[0]
     }
     fn bulb_on(&self) -> bool {
         self.switch_position() > SWITCH_ON_ABOVE
@@ -429,6 +442,7 @@ impl Env {
             }
         });
         SceneState {
+            layout: self.cfg.layout(),
             slider: self.slider_position(),
             drawer: self.drawer_position(),
             button: self.button_position(),

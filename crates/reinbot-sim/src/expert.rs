@@ -229,9 +229,9 @@ fn grasp_height(pos: Vec3, solid: &Solid) -> f32 {
 fn plan_drawer(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), SimError> {
     use Task::*;
     let d = state.drawer;
-    let x = DRAWER_ORIGIN[0];
-    let front = DRAWER_ORIGIN[1] - d + DRAWER_Y[0];
-    let bar_y = DRAWER_ORIGIN[1] - d + HANDLE_BAR_CENTER[1];
+    let x = state.layout.drawer_origin[0];
+    let front = state.layout.drawer_origin[1] - d + DRAWER_Y[0];
+    let bar_y = state.layout.drawer_origin[1] - d + HANDLE_BAR_CENTER[1];
     let bar_inner = bar_y + HANDLE_BAR_HALF[1];
     let bar_outer = bar_y - HANDLE_BAR_HALF[1];
     let z = 0.03;
@@ -246,7 +246,8 @@ fn plan_drawer(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), Si
         p.go(Vec3::new(x, gap - pull, 0.15), Phase::Retreat);
     } else {
         let start = bar_outer - FINGER_HALF[1] - 0.02;
-        let closed_outer = DRAWER_ORIGIN[1] + HANDLE_BAR_CENTER[1] - HANDLE_BAR_HALF[1];
+        let closed_outer =
+            state.layout.drawer_origin[1] + HANDLE_BAR_CENTER[1] - HANDLE_BAR_HALF[1];
         let end = closed_outer - FINGER_HALF[1] - 0.002;
         p.go_yaw(Vec3::new(x, start, 0.15), 0.0, Phase::Approach);
         p.stop_at(Vec3::new(x, start, z + 0.005), Phase::PreGrasp);
@@ -260,8 +261,8 @@ fn plan_drawer(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), Si
 /// The sliding door: push its knob sideways.
 fn plan_slider(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), SimError> {
     use Task::*;
-    let knob_x = SLIDER_ORIGIN[0] + state.slider + SLIDER_KNOB_OFFSET[0];
-    let knob_y = SLIDER_ORIGIN[1] + SLIDER_KNOB_OFFSET[1] - 0.003;
+    let knob_x = state.layout.slider_origin[0] + state.slider + SLIDER_KNOB_OFFSET[0];
+    let knob_y = state.layout.slider_origin[1] + SLIDER_KNOB_OFFSET[1] - 0.003;
     let contact = SLIDER_KNOB_HALF[0] + 2.0 * FINGER_HALF[0];
     let dir = if task == MoveSliderLeft { -1.0 } else { 1.0 };
     let start = knob_x - dir * (contact + 0.02);
@@ -270,7 +271,7 @@ fn plan_slider(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), Si
     } else {
         SLIDER_TRAVEL - 0.003
     };
-    let end = SLIDER_ORIGIN[0] + goal_pos - dir * contact;
+    let end = state.layout.slider_origin[0] + goal_pos - dir * contact;
     let z = 0.035;
     p.gripper(false, Phase::Grasp);
     p.go_yaw(Vec3::new(start, knob_y, 0.16), 0.0, Phase::Approach);
@@ -281,8 +282,11 @@ fn plan_slider(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), Si
 }
 
 /// The button: press it down.
-fn plan_button(p: &mut Planner) -> Result<(), SimError> {
-    let (x, y) = (BUTTON_BASE_CENTER[0], BUTTON_BASE_CENTER[1]);
+fn plan_button(p: &mut Planner, state: &SceneState) -> Result<(), SimError> {
+    let (x, y) = (
+        state.layout.button_base_center[0],
+        state.layout.button_base_center[1],
+    );
     let top = BUTTON_CAP_REST_Z + BUTTON_CAP_HALF[2];
     p.gripper(false, Phase::Grasp);
     p.go_yaw(Vec3::new(x, y, 0.12), 0.0, Phase::Approach);
@@ -295,8 +299,8 @@ fn plan_button(p: &mut Planner) -> Result<(), SimError> {
 /// The switch: push its knob along its slot.
 fn plan_switch(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), SimError> {
     use Task::*;
-    let knob_x = SWITCH_ORIGIN[0] + state.switch;
-    let y = SWITCH_ORIGIN[1];
+    let knob_x = state.layout.switch_origin[0] + state.switch;
+    let y = state.layout.switch_origin[1];
     // Turned a quarter, the closed fingers are thin along x: FINGER_HALF[1] wide.
     let contact = SWITCH_KNOB_HALF[0] + FINGER_HALF[1];
     let dir = if task == TurnOnLightbulb { 1.0 } else { -1.0 };
@@ -306,7 +310,7 @@ fn plan_switch(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), Si
     } else {
         0.002
     };
-    let end = SWITCH_ORIGIN[0] + goal_pos - dir * contact;
+    let end = state.layout.switch_origin[0] + goal_pos - dir * contact;
     let z = 0.02;
     p.gripper(false, Phase::Grasp);
     p.go_yaw(Vec3::new(start, y, 0.16), FRAC_PI_2, Phase::Approach);
@@ -418,10 +422,10 @@ fn plan_place(
     })?;
     let (target, surface) = match task {
         PlaceInDrawer => {
-            let [x, y] = drawer_place_point(state.drawer);
+            let [x, y] = drawer_place_point(state.layout, state.drawer);
             (
                 Vec3::new(x + rng.random_range(-0.03..=0.03), y, 0.0),
-                DRAWER_ORIGIN[2] + DRAWER_BOTTOM[1],
+                state.layout.drawer_origin[2] + DRAWER_BOTTOM[1],
             )
         }
         PlaceInSlider => {
@@ -430,9 +434,10 @@ fn plan_place(
                 .filter(|b| state.on_shelf(**b))
                 .map(|b| [state.block(*b).pos.x, state.block(*b).pos.y])
                 .collect();
-            let mut best = (SHELF_PLACE_X[0], -1.0f32);
+            let mut best = (state.layout.shelf_place_x[0], -1.0f32);
             for _ in 0..20 {
-                let x = rng.random_range(SHELF_PLACE_X[0]..=SHELF_PLACE_X[1]);
+                let x =
+                    rng.random_range(state.layout.shelf_place_x[0]..=state.layout.shelf_place_x[1]);
                 let d = taken
                     .iter()
                     .map(|q| (q[0] - x).abs())
@@ -441,7 +446,7 @@ fn plan_place(
                     best = (x, d);
                 }
             }
-            let y = (SHELF_PLACE_Y[0] + SHELF_PLACE_Y[1]) / 2.0;
+            let y = (state.layout.shelf_place_y[0] + state.layout.shelf_place_y[1]) / 2.0;
             (Vec3::new(best.0, y, 0.0), SHELF_TOP)
         }
         _ => {
@@ -493,7 +498,7 @@ fn plan_unstack(
         .filter(|b| **b != top)
         .map(|b| [state.block(*b).pos.x, state.block(*b).pos.y])
         .collect();
-    let spot = free_spot(rng, &taken, BLOCK_MIN_SPACING);
+    let spot = free_spot(rng, state.layout, &taken, BLOCK_MIN_SPACING);
     let put_z = solid.half_height() + 0.004 - (pose.pos.z - grasp_z);
     p.travel(Vec3::new(spot[0], spot[1], above.z), Phase::Transport, rng);
     p.go(Vec3::new(spot[0], spot[1], put_z + 0.02), Phase::Transport);
@@ -546,7 +551,7 @@ impl Expert {
         match task {
             OpenDrawer | CloseDrawer => plan_drawer(&mut p, &state, task)?,
             MoveSliderLeft | MoveSliderRight => plan_slider(&mut p, &state, task)?,
-            TurnOnLed | TurnOffLed => plan_button(&mut p)?,
+            TurnOnLed | TurnOffLed => plan_button(&mut p, &state)?,
             TurnOnLightbulb | TurnOffLightbulb => plan_switch(&mut p, &state, task)?,
             LiftBlockTable(b) => plan_lift(&mut p, &state, &mut rng, b)?,
             RotateBlockLeft(b) | RotateBlockRight(b) => {
@@ -790,7 +795,8 @@ pub fn prepare(env: &mut Env, task: Task, seed: u64) -> Result<(), SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let distractors = env.config().variation.distractors as usize;
     for _ in 0..200 {
-        let initial = crate::state::InitialState::sample(&mut rng, distractors);
+        let initial =
+            crate::state::InitialState::sample(&mut rng, env.config().layout(), distractors);
         env.reset_to(&initial);
         let symbolic = env.state().symbolic();
         if task.precondition_failure(&symbolic).is_none() {

@@ -117,7 +117,7 @@ pub fn expert_chains(
     tick: &(dyn Fn() + Sync),
 ) -> Result<ChainReport, SimError> {
     cfg.validate()?;
-    let sampler = ChainSampler::new(seed, cfg.variation.distractors as usize);
+    let sampler = ChainSampler::new(seed, cfg.variation.distractors as usize).in_scene(cfg.scene);
     let results: Vec<Vec<(String, bool)>> = (0..chains as u64)
         .into_par_iter()
         .map_init(

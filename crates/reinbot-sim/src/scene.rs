@@ -201,6 +201,7 @@ fn add_object(
 fn build_fixed(
     world: &mut PhysicsWorld,
     parts: &mut Vec<Part>,
+    layout: &Layout,
     variation: &Variation,
 ) -> RigidBodyHandle {
     let static_groups = InteractionGroups::new(GROUP_STATIC, Group::ALL, InteractionTestMode::And);
@@ -231,13 +232,16 @@ fn build_fixed(
         parts,
         [0.0, 0.0, -TABLE_THICKNESS / 2.0],
         [TABLE_HALF[0], TABLE_HALF[1], TABLE_THICKNESS / 2.0],
-        Paint::Table(variation.table_color, variation.table_texture),
+        Paint::Table(
+            variation.table_color.unwrap_or(layout.table_color),
+            variation.table_texture.unwrap_or(layout.table_texture),
+        ),
     );
-    add_fixed(world, parts, CABINET_CENTER, CABINET_HALF, wood);
-    let hx = (HOUSING_X[0] + HOUSING_X[1]) / 2.0;
-    let hy = (HOUSING_Y[0] + HOUSING_Y[1]) / 2.0;
-    let half_x = (HOUSING_X[1] - HOUSING_X[0]) / 2.0;
-    let half_y = (HOUSING_Y[1] - HOUSING_Y[0]) / 2.0;
+    add_fixed(world, parts, layout.cabinet_center, CABINET_HALF, wood);
+    let hx = (layout.housing_x[0] + layout.housing_x[1]) / 2.0;
+    let hy = (layout.housing_y[0] + layout.housing_y[1]) / 2.0;
+    let half_x = (layout.housing_x[1] - layout.housing_x[0]) / 2.0;
+    let half_y = (layout.housing_y[1] - layout.housing_y[0]) / 2.0;
     let top_half = (HOUSING_TOP[1] - HOUSING_TOP[0]) / 2.0;
     add_fixed(
         world,
@@ -246,7 +250,7 @@ fn build_fixed(
         [half_x, half_y, top_half],
         wood,
     );
-    for x in [HOUSING_X[0] + WALL, HOUSING_X[1] - WALL] {
+    for x in [layout.housing_x[0] + WALL, layout.housing_x[1] - WALL] {
         add_fixed(
             world,
             parts,
@@ -258,17 +262,29 @@ fn build_fixed(
     add_fixed(
         world,
         parts,
-        [hx, HOUSING_Y[1] - WALL, HOUSING_TOP[0] / 2.0],
+        [hx, layout.housing_y[1] - WALL, HOUSING_TOP[0] / 2.0],
         [half_x, WALL, HOUSING_TOP[0] / 2.0],
         wood,
     );
-    add_fixed(world, parts, BUTTON_BASE_CENTER, BUTTON_BASE_HALF, grey);
-    add_fixed(world, parts, SWITCH_BASE_CENTER, SWITCH_BASE_HALF, grey);
-    add_fixed(world, parts, LED_CENTER, LED_HALF, Paint::Led);
+    add_fixed(
+        world,
+        parts,
+        layout.button_base_center,
+        BUTTON_BASE_HALF,
+        grey,
+    );
+    add_fixed(
+        world,
+        parts,
+        layout.switch_base_center,
+        SWITCH_BASE_HALF,
+        grey,
+    );
+    add_fixed(world, parts, layout.led_center, LED_HALF, Paint::Led);
     // The bulb is drawn only (no collider): it sits on a post out of the arm's way.
     parts.push(Part {
         body: None,
-        local: Pose::from_translation(v3(BULB_CENTER)),
+        local: Pose::from_translation(v3(layout.bulb_center)),
         solid: Solid::Cylinder {
             radius: BULB_RADIUS,
             half_height: BULB_RADIUS,
@@ -278,11 +294,15 @@ fn build_fixed(
     parts.push(Part {
         body: None,
         local: Pose::from_translation(Vec3::new(
-            BULB_CENTER[0],
-            BULB_CENTER[1],
-            BULB_CENTER[2] / 2.0 - BULB_RADIUS / 2.0,
+            layout.bulb_center[0],
+            layout.bulb_center[1],
+            layout.bulb_center[2] / 2.0 - BULB_RADIUS / 2.0,
         )),
-        solid: cuboid([0.004, 0.004, BULB_CENTER[2] / 2.0 - BULB_RADIUS / 2.0]),
+        solid: cuboid([
+            0.004,
+            0.004,
+            layout.bulb_center[2] / 2.0 - BULB_RADIUS / 2.0,
+        ]),
         paint: grey,
     });
     // A back wall, drawn only, so the static camera sees a background.
@@ -407,13 +427,13 @@ fn build_gripper(
 
 impl Scene {
     /// Builds the scene with everything at a neutral place; `Env::reset` positions it.
-    pub fn build(variation: &Variation, physics_dt: f32) -> Scene {
+    pub fn build(layout: &Layout, variation: &Variation, physics_dt: f32) -> Scene {
         let mut world = PhysicsWorld::new();
         world.gravity = Vec3::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = physics_dt;
         let mut parts = Vec::new();
-        let fixed = build_fixed(&mut world, &mut parts, variation);
-        let furniture = build_furniture(&mut world, &mut parts, fixed);
+        let fixed = build_fixed(&mut world, &mut parts, layout, variation);
+        let furniture = build_furniture(&mut world, &mut parts, layout, fixed);
         let (blocks, block_solids) = build_blocks(&mut world, &mut parts, variation.unseen_objects);
         let distractors = build_distractors(&mut world, &mut parts, variation.distractors as usize);
         let (hand, fingers) = build_gripper(&mut world, &mut parts);
@@ -436,6 +456,7 @@ impl Scene {
 fn build_furniture(
     world: &mut PhysicsWorld,
     parts: &mut Vec<Part>,
+    layout: &Layout,
     fixed: RigidBodyHandle,
 ) -> Furniture {
     // Furniture slides through its housing's geometry only along its joint, so it need not
@@ -472,7 +493,7 @@ fn build_furniture(
     let slider = world.insert_body(
         RigidBodyBuilder::dynamic()
             .can_sleep(false)
-            .translation(v3(SLIDER_ORIGIN)),
+            .translation(v3(layout.slider_origin)),
     );
     add_part(world, parts, slider, [0.0; 3], SLIDER_HALF, door_color);
     add_part(
@@ -484,7 +505,7 @@ fn build_furniture(
         handle_color,
     );
     let joint = PrismaticJointBuilder::new(Vec3::X)
-        .local_anchor1(v3(SLIDER_ORIGIN))
+        .local_anchor1(v3(layout.slider_origin))
         .local_anchor2(Vec3::ZERO)
         .limits([0.0, SLIDER_TRAVEL])
         .motor_velocity(0.0, 8.0);
@@ -493,7 +514,7 @@ fn build_furniture(
     let drawer = world.insert_body(
         RigidBodyBuilder::dynamic()
             .can_sleep(false)
-            .translation(v3(DRAWER_ORIGIN)),
+            .translation(v3(layout.drawer_origin)),
     );
     let dx = DRAWER_HALF_X;
     let (y0, y1) = (DRAWER_Y[0], DRAWER_Y[1]);
@@ -565,15 +586,15 @@ fn build_furniture(
         );
     }
     let joint = PrismaticJointBuilder::new(-Vec3::Y)
-        .local_anchor1(v3(DRAWER_ORIGIN))
+        .local_anchor1(v3(layout.drawer_origin))
         .local_anchor2(Vec3::ZERO)
         .limits([0.0, DRAWER_TRAVEL])
         .motor_velocity(0.0, 8.0);
     world.insert_impulse_joint(fixed, drawer, joint);
 
     let cap_origin = [
-        BUTTON_BASE_CENTER[0],
-        BUTTON_BASE_CENTER[1],
+        layout.button_base_center[0],
+        layout.button_base_center[1],
         BUTTON_CAP_REST_Z,
     ];
     let button = world.insert_body(
@@ -600,7 +621,7 @@ fn build_furniture(
     let switch = world.insert_body(
         RigidBodyBuilder::dynamic()
             .can_sleep(false)
-            .translation(v3(SWITCH_ORIGIN)),
+            .translation(v3(layout.switch_origin)),
     );
     add_part(
         world,
@@ -611,7 +632,7 @@ fn build_furniture(
         [0.9, 0.9, 0.9],
     );
     let joint = PrismaticJointBuilder::new(Vec3::X)
-        .local_anchor1(v3(SWITCH_ORIGIN))
+        .local_anchor1(v3(layout.switch_origin))
         .local_anchor2(Vec3::ZERO)
         .limits([0.0, SWITCH_TRAVEL])
         .motor_velocity(0.0, 8.0);

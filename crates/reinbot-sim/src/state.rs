@@ -29,6 +29,8 @@ impl BlockPose {
 /// Everything a task oracle looks at.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneState {
+    /// Where the fixtures stand.
+    pub layout: &'static Layout,
     pub slider: f32,
     pub drawer: f32,
     pub button: f32,
@@ -112,9 +114,9 @@ impl SceneState {
     pub fn in_drawer(&self, b: BlockId) -> bool {
         let p = self.block(b).pos;
         let origin = Vec3::new(
-            DRAWER_ORIGIN[0],
-            DRAWER_ORIGIN[1] - self.drawer,
-            DRAWER_ORIGIN[2],
+            self.layout.drawer_origin[0],
+            self.layout.drawer_origin[1] - self.drawer,
+            self.layout.drawer_origin[2],
         );
         let local = p - origin;
         local.x.abs() < DRAWER_HALF_X - WALL
@@ -128,7 +130,7 @@ impl SceneState {
     pub fn on_shelf(&self, b: BlockId) -> bool {
         let p = self.block(b).pos;
         let solid = &self.solids[b.index()];
-        let (cx, cy) = (CABINET_CENTER[0], CABINET_CENTER[1]);
+        let (cx, cy) = (self.layout.cabinet_center[0], self.layout.cabinet_center[1]);
         (p.x - cx).abs() < CABINET_HALF[0]
             && (p.y - cy).abs() < CABINET_HALF[1]
             && (p.z - SHELF_TOP - solid.half_height()).abs() < REST_TOL
@@ -193,10 +195,10 @@ pub struct InitialState {
 impl InitialState {
     /// A random start: furniture states and lights uniform, blocks spread over the table
     /// region, sometimes two of them stacked.
-    pub fn sample(rng: &mut impl Rng, distractors: usize) -> Self {
+    pub fn sample(rng: &mut impl Rng, layout: &Layout, distractors: usize) -> Self {
         let mut points: Vec<[f32; 2]> = Vec::new();
         let blocks = [(); 3].map(|_| {
-            let p = free_spot(rng, &points, BLOCK_MIN_SPACING);
+            let p = free_spot(rng, layout, &points, BLOCK_MIN_SPACING);
             points.push(p);
             [
                 p[0],
@@ -213,7 +215,7 @@ impl InitialState {
         };
         let distractors = (0..distractors)
             .map(|_| {
-                let p = free_spot(rng, &points, 0.08);
+                let p = free_spot(rng, layout, &points, 0.08);
                 points.push(p);
                 p
             })
@@ -232,12 +234,17 @@ impl InitialState {
 
 /// A point in the block region at least `spacing` from every point in `taken` (best effort:
 /// after many tries it returns the farthest candidate seen).
-pub fn free_spot(rng: &mut impl Rng, taken: &[[f32; 2]], spacing: f32) -> [f32; 2] {
+pub fn free_spot(
+    rng: &mut impl Rng,
+    layout: &Layout,
+    taken: &[[f32; 2]],
+    spacing: f32,
+) -> [f32; 2] {
     let mut best = ([0.0, 0.0], -1.0f32);
     for _ in 0..200 {
         let p = [
-            rng.random_range(BLOCK_REGION_X[0]..BLOCK_REGION_X[1]),
-            rng.random_range(BLOCK_REGION_Y[0]..BLOCK_REGION_Y[1]),
+            rng.random_range(layout.block_region_x[0]..layout.block_region_x[1]),
+            rng.random_range(layout.block_region_y[0]..layout.block_region_y[1]),
         ];
         let d = taken
             .iter()

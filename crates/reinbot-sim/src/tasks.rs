@@ -483,9 +483,10 @@ pub fn wrap_angle(a: f32) -> f32 {
 }
 
 /// A point in the scene a task's expert works at; also used to keep layouts sane in tests.
-pub fn drawer_place_point(drawer: f32) -> [f32; 2] {
-    let front_inner = DRAWER_ORIGIN[1] - drawer + DRAWER_Y[0] + 2.0 * WALL;
-    [DRAWER_ORIGIN[0], (front_inner + HOUSING_Y[0]) / 2.0]
+pub fn drawer_place_point(layout: &Layout, drawer: f32) -> [f32; 2] {
+    let origin = layout.drawer_origin;
+    let front_inner = origin[1] - drawer + DRAWER_Y[0] + 2.0 * WALL;
+    [origin[0], (front_inner + layout.housing_y[0]) / 2.0]
 }
 
 #[cfg(test)]

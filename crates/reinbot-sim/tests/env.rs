@@ -239,6 +239,7 @@ fn the_led_is_drawn_lit_when_on() {
     let mut env = Env::new(SimConfig::default()).unwrap();
     let mut initial = InitialState::sample(
         &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1),
+        env.config().layout(),
         0,
     );
     initial.led = false;

@@ -1,28 +1,30 @@
 //! The scripted experts: per-task success, noise, chains and recorded sub-goals.
 
+use reinbot_core::SceneName;
 use reinbot_sim::report::{expert_chains, expert_rates};
 use reinbot_sim::{Env, ExpertStyle, Phase, SimConfig, Task, prepare, run_expert};
 
+fn in_scene(scene: SceneName) -> SimConfig {
+    SimConfig {
+        scene,
+        ..SimConfig::default()
+    }
+}
+
 #[test]
-fn every_task_expert_succeeds_in_95_percent_of_100_seeded_episodes() {
-    let report = expert_rates(
-        &SimConfig::default(),
-        &Task::all(),
-        100,
-        0.0,
-        0.3,
-        0,
-        &|| {},
-    )
-    .unwrap();
-    assert_eq!(report.tasks.len(), Task::all().len());
-    for (name, rate) in &report.tasks {
-        assert_eq!(rate.episodes, 100);
-        assert!(
-            rate.success_rate >= 0.95,
-            "{name}: {:.2}",
-            rate.success_rate
-        );
+fn every_task_expert_succeeds_in_95_percent_of_100_seeded_episodes_in_every_scene() {
+    for &scene in SceneName::ALL {
+        let report =
+            expert_rates(&in_scene(scene), &Task::all(), 100, 0.0, 0.3, 0, &|| {}).unwrap();
+        assert_eq!(report.tasks.len(), Task::all().len());
+        for (name, rate) in &report.tasks {
+            assert_eq!(rate.episodes, 100);
+            assert!(
+                rate.success_rate >= 0.95,
+                "scene {scene}, {name}: {:.2}",
+                rate.success_rate
+            );
+        }
     }
 }
 
@@ -38,23 +40,25 @@ fn strong_action_noise_makes_experts_fail_often_but_not_always() {
 }
 
 #[test]
-fn the_expert_completes_at_least_90_percent_of_100_sampled_chains() {
-    let report = expert_chains(&SimConfig::default(), 100, 0, &|| {}).unwrap();
-    assert!(
-        report.chain_sr[4] >= 0.9,
-        "5-task chain success {:.2}",
-        report.chain_sr[4]
-    );
-    assert!(
-        report.avg_seq_len >= 4.5,
-        "average length {:.2}",
-        report.avg_seq_len
-    );
-    let sr = &report.chain_sr;
-    assert!(
-        sr.windows(2).all(|w| w[0] >= w[1]),
-        "chain success cannot grow with length: {sr:?}"
-    );
+fn the_expert_completes_at_least_90_percent_of_100_sampled_chains_in_every_scene() {
+    for &scene in SceneName::ALL {
+        let report = expert_chains(&in_scene(scene), 100, 0, &|| {}).unwrap();
+        assert!(
+            report.chain_sr[4] >= 0.9,
+            "scene {scene}: 5-task chain success {:.2}",
+            report.chain_sr[4]
+        );
+        assert!(
+            report.avg_seq_len >= 4.5,
+            "scene {scene}: average length {:.2}",
+            report.avg_seq_len
+        );
+        let sr = &report.chain_sr;
+        assert!(
+            sr.windows(2).all(|w| w[0] >= w[1]),
+            "scene {scene}: chain success cannot grow with length: {sr:?}"
+        );
+    }
 }
 
 #[test]

@@ -20,7 +20,7 @@ mod train;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use reinbot_core::{ChunkExecution, Preset, Suite};
+use reinbot_core::{ChunkExecution, Preset, SceneName, Suite};
 use reinbot_eval::{EvalConfig, EvalResults, NetworkPolicy, evaluate, table};
 use reinbot_sim::config::SimConfig;
 use serde::Serialize;
@@ -75,6 +75,9 @@ pub struct StudyConfig {
     pub ep_len: u32,
     /// Tasks per chain (CALVIN: 5; 1 gives single-task success rates).
     pub chain_len: usize,
+    /// The table layout evaluation chains run in.
+    #[serde(default)]
+    pub eval_scene: SceneName,
     pub seed: u64,
     /// How the dataset is rewarded (the demo: `RewardConfig::ranked`).
     pub rewards: reinbot_reward::reward::RewardConfig,
@@ -109,6 +112,7 @@ impl Default for StudyConfig {
             chains: 50,
             ep_len: 240,
             chain_len: reinbot_eval::CALVIN_CHAIN_LEN,
+            eval_scene: SceneName::A,
             seed: 0,
             rewards: reinbot_reward::reward::RewardConfig::ranked(),
             envs: 10,
@@ -194,6 +198,7 @@ pub fn run_study(
             seed: cfg.seed,
             ep_len: cfg.ep_len,
             suite: Suite::Standard,
+            scene: cfg.eval_scene,
             envs: cfg.envs,
             gifs: cfg.gifs,
             gif_dir: Some(dir.join("gifs")),
@@ -265,7 +270,7 @@ fn reward_name(rewards: &reinbot_reward::reward::RewardConfig) -> String {
 
 pub(crate) fn settings(cfg: &StudyConfig) -> String {
     format!(
-        "preset `{}`, cameras {}, recipe `{}`, rewards `{}`, pre-training {} + fine-tuning {} steps at batch {}, {} chains of {}, EP_LEN {}, execution `{}`",
+        "preset `{}`, cameras {}, recipe `{}`, rewards `{}`, pre-training {} + fine-tuning {} steps at batch {}, {} chains of {} in scene {}, EP_LEN {}, execution `{}`",
         cfg.preset,
         if cfg.cameras.is_empty() {
             "all".to_string()
@@ -279,6 +284,7 @@ pub(crate) fn settings(cfg: &StudyConfig) -> String {
         cfg.batch,
         cfg.chains,
         cfg.chain_len,
+        cfg.eval_scene,
         cfg.ep_len,
         cfg.execution,
     )

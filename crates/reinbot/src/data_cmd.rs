@@ -163,10 +163,20 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                     s.fps,
                     100.0 * s.success_rate
                 );
-                println!("sources (episodes, of them with an instruction):");
-                for (k, v) in &s.sources {
-                    let a = s.annotated.get(k).copied().unwrap_or(0);
-                    println!("  {k:<10} {v:>6} {a:>6}");
+                println!(
+                    "  {:<10} {:<5} {:>8} {:>8} {:>10} {:>8}",
+                    "source", "scene", "episodes", "frames", "annotated", "success"
+                );
+                for p in &s.parts {
+                    println!(
+                        "  {:<10} {:<5} {:>8} {:>8} {:>10} {:>7.1}%",
+                        p.source.name(),
+                        p.scene.name(),
+                        p.episodes,
+                        p.frames,
+                        p.annotated,
+                        100.0 * p.success_rate
+                    );
                 }
                 println!("tasks ({}):", s.tasks.len());
                 for (k, v) in &s.tasks {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use reinbot_core::{ChunkExecution, Suite};
+use reinbot_core::{ChunkExecution, SceneName, Suite};
 use reinbot_eval::{EvalConfig, EvalResults, ExpertPolicy, NetworkPolicy, evaluate, table};
 use reinbot_sim::config::SimConfig;
 
@@ -26,6 +26,9 @@ pub struct EvalArgs {
     /// Evaluation suite.
     #[arg(long, value_enum, default_value_t = Suite::Standard)]
     pub suite: Suite,
+    /// Table layout the chains run in (CALVIN's environments A–D).
+    #[arg(long, value_enum, default_value_t = SceneName::A)]
+    pub scene: SceneName,
     /// Steps per subtask.
     #[arg(long, default_value_t = 240)]
     pub ep_len: u32,
@@ -67,6 +70,7 @@ pub fn evaluate_args(
             seed: args.seed + k,
             ep_len: args.ep_len,
             suite: args.suite,
+            scene: args.scene,
             envs: args.envs,
             gifs: if k == 0 { args.gifs } else { 0 },
             gif_dir: Some(out.join("gifs")),
@@ -102,7 +106,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
         args.checkpoint.as_ref().unwrap().display().to_string()
     };
     let out = args.out.clone().unwrap_or_else(|| match &args.checkpoint {
-        Some(c) => c.join(format!("eval-{}", args.suite)),
+        Some(c) if args.scene == SceneName::A => c.join(format!("eval-{}", args.suite)),
+        Some(c) => c.join(format!("eval-{}-{}", args.scene, args.suite)),
         None => PathBuf::from("runs/eval-expert"),
     });
     std::fs::create_dir_all(&out)?;

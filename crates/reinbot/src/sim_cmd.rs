@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use reinbot_core::Suite;
 use reinbot_core::image::{hstack, upscale, write_gif, write_png};
+use reinbot_core::{SceneName, Suite};
 use reinbot_sim::report::{expert_chains, expert_rates};
 use reinbot_sim::{Env, ExpertStyle, SimConfig, Task, Variation, prepare, run_expert};
 
@@ -97,6 +97,9 @@ pub struct Common {
     /// Scene variation suite.
     #[arg(long, value_enum, default_value_t = Suite::Standard)]
     suite: Suite,
+    /// Table layout (CALVIN's environments A–D); overrides the config file's.
+    #[arg(long, value_enum)]
+    scene: Option<SceneName>,
 }
 
 impl Common {
@@ -107,6 +110,9 @@ impl Common {
         };
         if self.suite != Suite::Standard {
             cfg.variation = Variation::for_suite(self.suite);
+        }
+        if let Some(scene) = self.scene {
+            cfg.scene = scene;
         }
         match &self.config {
             Some(path) => cfg

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use clap::Args;
-use reinbot_core::{ChunkExecution, Preset, RewardPreset};
+use reinbot_core::{ChunkExecution, Preset, RewardPreset, SceneName};
 use reinbot_reward::reward::RewardConfig;
 use reinbot_study::{Row, StudyConfig, run_seeded_study, run_study};
 
@@ -36,6 +36,10 @@ pub struct StudyArgs {
     /// Tasks per chain (CALVIN: 5; 1 gives single-task success rates).
     #[arg(long, default_value_t = reinbot_eval::CALVIN_CHAIN_LEN)]
     pub chain_len: usize,
+    /// The table layout evaluation chains run in (a recipe's parts choose where data is
+    /// collected).
+    #[arg(long, value_enum, default_value_t = SceneName::A)]
+    pub eval_scene: SceneName,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Run the whole study once per seed (each under OUT/seed-N: its own episodes, training and
@@ -83,6 +87,7 @@ impl StudyArgs {
             chains: self.chains,
             ep_len: self.ep_len,
             chain_len: self.chain_len,
+            eval_scene: self.eval_scene,
             seed: self.seed,
             envs: self.envs,
             execution: self.execution,
