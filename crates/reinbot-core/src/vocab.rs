@@ -324,6 +324,7 @@ vocabulary! {
         Noisy = "noisy": "expert under action noise (may fail)",
         Failed = "failed": "a rollout that failed (kept with its success flag)",
         Play = "play": "long expert task chains stored without instructions",
+        Rollout = "rollout": "a learned policy's run through chains under action noise, successes and failures kept",
         Imported = "imported": "brought in from another format (LeRobot, CALVIN)",
     }
 }

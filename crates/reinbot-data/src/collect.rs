@@ -14,8 +14,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use reinbot_core::{FailureMode, SceneName};
 use reinbot_sim::{
-    ACTION_DIM, ChainSampler, Env, ExpertEpisode, ExpertStyle, SimConfig, Task, prepare,
-    run_expert, run_failure,
+    ACTION_DIM, ChainSampler, Env, ExpertEpisode, ExpertStyle, Observation, SimConfig, Task,
+    prepare, run_expert, run_failure,
 };
 use serde::{Deserialize, Serialize};
 
@@ -432,8 +432,10 @@ pub struct CollectSummary {
     pub successes: usize,
 }
 
-/// Records one step: the observation before the action, and the action.
-struct Recorder {
+/// Records a run step by step (the observation before each action, and the action) and
+/// cuts episodes out of it: the simulator's recording format, shared by collection and by
+/// rollouts of a learned policy.
+pub struct Recorder {
     scene: SceneName,
     state: Vec<f32>,
     env_state: Vec<f32>,
@@ -443,7 +445,8 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn new(scene: SceneName) -> Self {
+    /// An empty recording of a run in `scene`.
+    pub fn new(scene: SceneName) -> Self {
         Self {
             scene,
             state: Vec::new(),
@@ -455,17 +458,33 @@ impl Recorder {
     }
     fn record(&mut self, env: &mut Env, action: &[f32; ACTION_DIM]) {
         let obs = env.observe(true);
+        self.record_observed(&obs, action);
+    }
+    /// One step from an observation that carries both camera images.
+    ///
+    /// # Panics
+    /// If `obs` was made without images (`Env::observe(true)` makes them).
+    pub fn record_observed(&mut self, obs: &Observation, action: &[f32; ACTION_DIM]) {
         self.state.extend_from_slice(&obs.robot_obs);
         self.env_state.extend_from_slice(&obs.scene_obs);
         self.actions.extend_from_slice(action);
-        self.static_frames.push(obs.rgb_static.expect("rendered"));
-        self.gripper_frames.push(obs.rgb_gripper.expect("rendered"));
+        let image = |i: &Option<reinbot_sim::Image>| i.clone().expect("observed with images");
+        self.static_frames.push(image(&obs.rgb_static));
+        self.gripper_frames.push(image(&obs.rgb_gripper));
     }
-    fn len(&self) -> usize {
+    /// Steps recorded so far.
+    pub fn len(&self) -> usize {
         self.actions.len() / ACTION_DIM
     }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The scene the run is recorded in.
+    pub fn scene(&self) -> SceneName {
+        self.scene
+    }
     /// Steps `a..b` as an episode.
-    fn episode(&self, a: usize, b: usize, instruction: String, meta: EpisodeMeta) -> Episode {
+    pub fn episode(&self, a: usize, b: usize, instruction: String, meta: EpisodeMeta) -> Episode {
         let mut ep = Episode::new(instruction, meta);
         let n = b - a;
         let slice = |v: &[f32], d: usize| v[a * d..b * d].to_vec();

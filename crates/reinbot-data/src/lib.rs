@@ -9,6 +9,7 @@
 //! - `collect` (feature `collect`, which links the simulator): mixed-quality datasets from
 //!   the built-in simulator, from a recipe.
 //! - [`calvin`]: CALVIN's npz format imported.
+//! - [`merge`]: several datasets written as one.
 //! - [`window`]: training windows (history, action chunks, future frame) over a bounded
 //!   episode cache.
 
@@ -17,6 +18,7 @@ pub mod calvin;
 pub mod collect;
 pub mod episode;
 pub mod lerobot;
+pub mod merge;
 pub mod npy;
 pub mod pickle;
 pub mod summary;

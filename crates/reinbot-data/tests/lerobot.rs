@@ -494,3 +494,54 @@ fn a_data_file_on_which_the_parquet_crate_panics_is_an_error_naming_it() {
     }
     assert!(cases >= 2);
 }
+
+#[test]
+fn merging_datasets_keeps_every_episode_in_order_and_refuses_another_frame_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let write_at = |name: &str, range: std::ops::Range<usize>, fps: u32| {
+        let out = dir.path().join(name);
+        let mut w = DatasetWriter::create(
+            &out,
+            WriterOptions {
+                fps,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        for i in range {
+            w.add(&generated_episode(i, 5 + i)).unwrap();
+        }
+        w.finish().unwrap();
+        out
+    };
+    let a = write_at("a", 0..3, 20);
+    let b = write_at("b", 3..5, 20);
+    let merged = dir.path().join("merged");
+    let s =
+        reinbot_data::merge::merge(&[a.clone(), b.clone()], &merged, false, &|_, _| {}).unwrap();
+    assert_eq!(s.episodes, 5);
+    let ds = LeRobotDataset::open(&merged).unwrap();
+    for i in 0..5 {
+        let expected = generated_episode(i, 5 + i);
+        let got = ds.read_episode(i).unwrap();
+        assert_eq!(got.meta, expected.meta, "episode {i}");
+        assert_eq!(got.instruction, expected.instruction, "episode {i}");
+        assert_eq!(got.columns, expected.columns, "episode {i}");
+        assert_eq!(got.images, expected.images, "episode {i}");
+    }
+    // Another frame rate is refused, naming the file and the field.
+    let c = write_at("c", 5..6, 30);
+    let err =
+        reinbot_data::merge::merge(&[a, c.clone()], &dir.path().join("bad"), false, &|_, _| {})
+            .unwrap_err()
+            .to_string();
+    assert!(
+        err.contains(&c.display().to_string()) && err.contains("`fps` is 30"),
+        "{err}"
+    );
+    assert!(!dir.path().join("bad").exists());
+    // An existing output is kept unless replacing it is asked for.
+    let again = reinbot_data::merge::merge(&[b], &merged, false, &|_, _| {});
+    assert!(again.is_err());
+    assert_eq!(LeRobotDataset::open(&merged).unwrap().num_episodes(), 5);
+}

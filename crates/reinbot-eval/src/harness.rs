@@ -10,11 +10,12 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use reinbot_core::{Image, SceneName, Suite};
 use reinbot_sim::chain::ChainSampler;
 use reinbot_sim::config::{SimConfig, Variation};
-use reinbot_sim::env::Env;
+use reinbot_sim::env::{Env, Observation};
 use reinbot_sim::state::SceneState;
 use reinbot_sim::tasks::Task;
 use serde::{Deserialize, Serialize};
@@ -44,6 +45,10 @@ pub struct EvalConfig {
     /// Tasks per chain: 5 in the CALVIN protocol; 1 measures single-task success.
     #[serde(default = "calvin_chain_len")]
     pub chain_len: usize,
+    /// Standard deviation of Gaussian noise added to every action before it is executed
+    /// (clipped to [-1, 1]); 0 in evaluation, the paper's 0.05–0.15 for rollout collection.
+    #[serde(default)]
+    pub action_noise: f32,
 }
 
 /// Tasks per chain in the CALVIN protocol.
@@ -67,6 +72,7 @@ impl Default for EvalConfig {
             progress: false,
             tasks: Vec::new(),
             chain_len: calvin_chain_len(),
+            action_noise: 0.0,
         }
     }
 }
@@ -111,8 +117,20 @@ pub fn bootstrap_interval(values: &[f64], seed: u64) -> [f64; 2] {
     [means[25], means[974]]
 }
 
+/// Sees every executed step of an evaluation and every subtask's end: how rollouts of a
+/// policy are recorded.
+pub trait StepRecorder {
+    /// Chain `chain`'s observation (with both camera images) before `action` is executed.
+    fn step(&mut self, chain: usize, obs: &Observation, action: &[f32; crate::policy::ACTION_DIM]);
+    /// Chain `chain`'s subtask `task` ended, successfully or not; its steps are those since the
+    /// chain's previous subtask ended.
+    fn subtask_end(&mut self, chain: usize, task: Task, success: bool) -> Result<(), EvalError>;
+}
+
 struct Running {
     chain: usize,
+    /// Draws the action noise of this chain (`EvalConfig::action_noise`).
+    noise: ChaCha8Rng,
     tasks: Vec<Task>,
     current: usize,
     start: SceneState,
@@ -128,6 +146,25 @@ pub fn evaluate(
     sim: &SimConfig,
     cfg: &EvalConfig,
 ) -> Result<EvalResults, EvalError> {
+    evaluate_recorded(policy, name, sim, cfg, None)
+}
+
+/// [`evaluate`], with every executed step and subtask end shown to `recorder`.
+pub fn evaluate_recorded(
+    policy: &mut dyn Policy,
+    name: &str,
+    sim: &SimConfig,
+    cfg: &EvalConfig,
+    mut recorder: Option<&mut dyn StepRecorder>,
+) -> Result<EvalResults, EvalError> {
+    let noise = match cfg.action_noise {
+        0.0 => None,
+        sd => Some(Normal::new(0.0, sd).map_err(|_| {
+            EvalError::Config(format!(
+                "action_noise {sd}: expected a finite standard deviation >= 0"
+            ))
+        })?),
+    };
     let variation = Variation::for_suite(cfg.suite);
     let sim = SimConfig {
         variation,
@@ -162,7 +199,7 @@ pub fn evaluate(
     );
     let started = Instant::now();
     let mut env_steps = 0u64;
-    let needs_images = policy.needs_images();
+    let needs_images = policy.needs_images() || recorder.is_some();
 
     let begin = |policy: &mut dyn Policy, slot: usize, r: &Running, env: &Env| {
         let task = r.tasks[r.current];
@@ -185,6 +222,9 @@ pub fn evaluate(
                 envs[slot].reset_to(&chain.initial);
                 let r = Running {
                     chain: next_chain,
+                    noise: ChaCha8Rng::seed_from_u64(
+                        cfg.seed ^ 0x6e01_5e00 ^ (next_chain as u64).wrapping_mul(0x9E37_79B9),
+                    ),
                     tasks: chain.tasks(),
                     current: 0,
                     start: envs[slot].state(),
@@ -208,7 +248,18 @@ pub fn evaluate(
             .map(|(_, e)| e.observe(needs_images))
             .collect();
         let env_refs: Vec<&Env> = active.iter().map(|&s| &envs[s]).collect();
-        let actions = policy.act(&active, &obs, &env_refs)?;
+        let mut actions = policy.act(&active, &obs, &env_refs)?;
+        for (i, &s) in active.iter().enumerate() {
+            let r = running[s].as_mut().expect("active");
+            if let Some(n) = &noise {
+                for v in actions[i].iter_mut().take(4) {
+                    *v = (*v + n.sample(&mut r.noise)).clamp(-1.0, 1.0);
+                }
+            }
+            if let Some(rec) = recorder.as_deref_mut() {
+                rec.step(r.chain, &obs[i], &actions[i]);
+            }
+        }
         // Record frames for the GIFs.
         for (i, &s) in active.iter().enumerate() {
             let r = running[s].as_mut().expect("active");
@@ -241,7 +292,13 @@ pub fn evaluate(
                 r.steps += 1;
                 let task = r.tasks[r.current];
                 let now = envs[s].state();
-                if task.success(&r.start, &now) {
+                let success = task.success(&r.start, &now);
+                if let Some(rec) = recorder.as_deref_mut()
+                    && (success || r.steps >= cfg.ep_len)
+                {
+                    rec.subtask_end(r.chain, task, success)?;
+                }
+                if success {
                     r.outcome.push((task.name(), true));
                     r.current += 1;
                     r.steps = 0;

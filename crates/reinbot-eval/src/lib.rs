@@ -1,16 +1,20 @@
 //! # reinbot-eval
 //!
 //! CALVIN-protocol evaluation of policies in the built-in simulator (docs/DESIGN.md §5): the
-//! harness, the scripted-expert and network policies, and result tables.
+//! harness, the scripted-expert and network policies, result tables, and rollouts of a
+//! policy recorded as a dataset.
 
 pub mod harness;
 pub mod policy;
+pub mod rollouts;
 
 pub use harness::{
-    CALVIN_CHAIN_LEN, EvalConfig, EvalResults, chain_lengths, evaluate, pool_seeds, table,
+    CALVIN_CHAIN_LEN, EvalConfig, EvalResults, StepRecorder, chain_lengths, evaluate,
+    evaluate_recorded, pool_seeds, table,
 };
 pub use policy::{ExpertPolicy, NetworkPolicy, Policy};
 pub use reinbot_core::{ChunkExecution, Suite};
+pub use rollouts::{RolloutConfig, RolloutSummary, collect_rollouts};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -18,6 +22,8 @@ pub enum EvalError {
     Config(String),
     #[error("policy: {0}")]
     Policy(String),
+    #[error(transparent)]
+    Data(#[from] reinbot_data::DataError),
     #[error(transparent)]
     Sim(#[from] reinbot_sim::SimError),
     #[error(transparent)]

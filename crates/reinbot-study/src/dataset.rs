@@ -1,4 +1,5 @@
-//! The study's dataset: a recipe collected from the simulator, then rewarded.
+//! The study's dataset: a recipe collected from the simulator (or a dataset given), then
+//! rewarded.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -50,6 +51,38 @@ pub fn prepare_dataset(
         s.written.frames,
         t.elapsed().as_secs_f64()
     );
+    reward(rewards, data, progress)
+}
+
+/// Copies the dataset `given` into `data` (the original is not touched) and computes its
+/// rewards under `rewards`, unless a rewarded dataset is already there and `force` is off.
+pub fn prepare_given_dataset(
+    given: &Path,
+    rewards: &RewardConfig,
+    data: &Path,
+    force: bool,
+    progress: bool,
+) -> Result<PathBuf, StudyError> {
+    if data.join("meta").join(CONFIG_FILE).exists() && !force {
+        tracing::info!("using the dataset in {}", data.display());
+        return Ok(data.to_path_buf());
+    }
+    let b = bar(progress, "copy");
+    let s = reinbot_data::merge::merge(&[given.to_path_buf()], data, true, &|d, n| {
+        b.set_length(n as u64);
+        b.set_position(d as u64);
+    })?;
+    b.finish_and_clear();
+    tracing::info!(
+        "copied {} episodes ({} frames) from {}",
+        s.episodes,
+        s.frames,
+        given.display()
+    );
+    reward(rewards, data, progress)
+}
+
+fn reward(rewards: &RewardConfig, data: &Path, progress: bool) -> Result<PathBuf, StudyError> {
     let b = bar(progress, "reward");
     let t = Instant::now();
     reward_dataset(data, rewards, true, 0, &|d, n| {

@@ -63,6 +63,10 @@ pub(crate) fn io_error(path: &Path) -> impl Fn(std::io::Error) -> StudyError + '
 pub struct StudyConfig {
     /// A built-in recipe name or a recipe TOML file.
     pub recipe: String,
+    /// Train on this dataset (copied, then rewarded) instead of collecting the recipe; the
+    /// recipe still names the tasks chains are drawn from.
+    #[serde(default)]
+    pub dataset: Option<PathBuf>,
     pub preset: Preset,
     /// Pre-training steps on all data.
     pub pretrain_steps: usize,
@@ -105,6 +109,7 @@ impl Default for StudyConfig {
     fn default() -> Self {
         Self {
             recipe: "demo".into(),
+            dataset: None,
             preset: Preset::Tiny,
             pretrain_steps: 3000,
             finetune_steps: 1000,
@@ -181,13 +186,22 @@ pub fn run_study(
         recipe.tasks = cfg.tasks.clone();
     }
     let tasks = recipe.tasks.clone();
-    let data = prepare_dataset(
-        &recipe,
-        &cfg.rewards,
-        &out.join("data"),
-        cfg.force,
-        cfg.progress,
-    )?;
+    let data = match &cfg.dataset {
+        Some(given) => dataset::prepare_given_dataset(
+            given,
+            &cfg.rewards,
+            &out.join("data"),
+            cfg.force,
+            cfg.progress,
+        )?,
+        None => prepare_dataset(
+            &recipe,
+            &cfg.rewards,
+            &out.join("data"),
+            cfg.force,
+            cfg.progress,
+        )?,
+    };
     let mut results = Vec::new();
     let mut returns = figures::DatasetReturns::new(&data);
     for row in rows {
@@ -205,6 +219,7 @@ pub fn run_study(
             progress: cfg.progress,
             tasks: tasks.clone(),
             chain_len: cfg.chain_len,
+            action_noise: 0.0,
         };
         tracing::info!("{}: evaluating {} chains", row.name, eval.chains);
         let mut policy =

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use reinbot_core::SceneName;
 use reinbot_data::collect::{Recipe, collect};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::summary::summarise;
@@ -12,8 +13,33 @@ use reinbot_data::summary::summarise;
 #[derive(Args)]
 pub struct CollectArgs {
     /// A built-in recipe (tiny, demo, articulated, two_mode, paper) or a recipe TOML file.
-    #[arg(long, default_value = "demo")]
+    #[arg(long, default_value = "demo", conflicts_with = "policy")]
     recipe: String,
+    /// Instead of a recipe: roll out this trained run (or model directory) through chains,
+    /// with Gaussian action noise, and store every subtask as an unannotated `rollout`
+    /// episode, failures kept (the paper's low-quality data).
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// Rollouts: the scene the policy acts in.
+    #[arg(long, value_enum, default_value_t = SceneName::D, requires = "policy")]
+    scene: SceneName,
+    /// Rollouts: chains per noise level.
+    #[arg(long, default_value_t = 50, requires = "policy")]
+    chains: usize,
+    /// Rollouts: action-noise standard deviations, one pass of chains each.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.05,0.1,0.15",
+        requires = "policy"
+    )]
+    noise: Vec<f32>,
+    /// Rollouts: draw chains from these tasks only (comma-separated; default: all).
+    #[arg(long, value_delimiter = ',', requires = "policy")]
+    tasks: Vec<String>,
+    /// Rollouts: steps per subtask before it counts as failed.
+    #[arg(long, default_value_t = 240, requires = "policy")]
+    ep_len: u32,
     /// Output dataset directory (LeRobot v3.0).
     #[arg(long)]
     out: PathBuf,
@@ -52,6 +78,18 @@ pub enum DatasetCommand {
         dir: PathBuf,
         #[arg(long)]
         json: bool,
+    },
+    /// Several datasets as one (e.g. recipe demos and `collect --policy` rollouts): episodes
+    /// in order, with their instructions and metadata; indices, tasks and stats rebuilt.
+    Merge {
+        /// The datasets, in the order their episodes are written.
+        #[arg(required = true, num_args = 1..)]
+        inputs: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace an existing dataset at --out.
+        #[arg(long)]
+        force: bool,
     },
     /// Training-window throughput (windows/s) with a cold and a warm episode cache.
     Bench {
@@ -108,6 +146,9 @@ pub fn run_import(cmd: ImportCommand) -> Result<()> {
 }
 
 pub fn run_collect(args: CollectArgs) -> Result<()> {
+    if let Some(run) = &args.policy {
+        return run_rollouts(&args, run);
+    }
     let mut recipe = Recipe::load(&args.recipe)?;
     if let Some(s) = args.seed {
         recipe.seed = s;
@@ -147,8 +188,86 @@ pub fn run_collect(args: CollectArgs) -> Result<()> {
     Ok(())
 }
 
+/// `reinbot collect --policy RUN`.
+fn run_rollouts(args: &CollectArgs, run: &std::path::Path) -> Result<()> {
+    use reinbot_eval::{ChunkExecution, NetworkPolicy, RolloutConfig, collect_rollouts};
+    if args.noise.iter().any(|n| !(n.is_finite() && *n >= 0.0)) {
+        anyhow::bail!(
+            "--noise {:?}: expected standard deviations >= 0, e.g. 0.05,0.1,0.15",
+            args.noise
+        );
+    }
+    let cfg = RolloutConfig {
+        chains: args.chains,
+        noise_levels: args.noise.clone(),
+        scene: args.scene,
+        seed: args.seed.unwrap_or(0),
+        tasks: args.tasks.clone(),
+        ep_len: args.ep_len,
+        envs: 10,
+        progress: !args.json,
+    };
+    let mut policy = NetworkPolicy::load(
+        run,
+        cfg.envs.min(cfg.chains).max(1),
+        ChunkExecution::Ensemble,
+    )
+    .with_context(|| format!("loading the policy {}", run.display()))?;
+    let started = std::time::Instant::now();
+    let summary = collect_rollouts(
+        &mut policy,
+        &run.display().to_string(),
+        &reinbot_sim::SimConfig::default(),
+        &cfg,
+        &args.out,
+        args.force,
+    )
+    .with_context(|| format!("collecting rollouts into {}", args.out.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
+    for (noise, r) in cfg.noise_levels.iter().zip(&summary.per_level) {
+        println!(
+            "noise {noise}: {} chains in scene {}, average length {:.2}",
+            r.chains, r.scene, r.avg_seq_len
+        );
+    }
+    println!(
+        "wrote {}: {} rollout episodes ({} succeeded), {} frames in {:.1} s",
+        args.out.display(),
+        summary.written.episodes,
+        summary.successes,
+        summary.written.frames,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
     match cmd {
+        DatasetCommand::Merge { inputs, out, force } => {
+            let bar = ProgressBar::new(1);
+            bar.set_style(
+                ProgressStyle::with_template("merge [{bar:30}] {pos}/{len} episodes, eta {eta}")
+                    .expect("static template")
+                    .progress_chars("=> "),
+            );
+            let s = reinbot_data::merge::merge(&inputs, &out, force, &|done, total| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            })
+            .with_context(|| format!("merging into {}", out.display()))?;
+            bar.finish_and_clear();
+            println!(
+                "wrote {}: {} episodes, {} frames, {} tasks from {} datasets",
+                out.display(),
+                s.episodes,
+                s.frames,
+                s.tasks,
+                inputs.len()
+            );
+        }
         DatasetCommand::Info { dir, json } => {
             let ds = LeRobotDataset::open(&dir)?;
             let s = summarise(&ds)?;

@@ -77,6 +77,7 @@ pub fn evaluate_args(
             progress,
             tasks: args.tasks.clone(),
             chain_len: args.chain_len,
+            action_noise: 0.0,
         };
         let r = if args.expert {
             evaluate(

@@ -28,7 +28,8 @@ enum Command {
     /// The built-in tabletop simulator: render scenes, run scripted experts, benchmark.
     #[command(subcommand)]
     Sim(sim_cmd::SimCommand),
-    /// Collect a mixed-quality dataset (expert, noisy, failed, play) from the simulator.
+    /// Collect a mixed-quality dataset (expert, noisy, failed, play) from the simulator, or a
+    /// trained policy's rollouts (`--policy RUN`).
     Collect(data_cmd::CollectArgs),
     /// Bring in data in another format.
     #[command(subcommand)]

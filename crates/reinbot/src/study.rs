@@ -17,6 +17,10 @@ pub struct StudyArgs {
     /// Data recipe: tiny, demo, articulated, two_mode, paper or a TOML file.
     #[arg(long, default_value = "demo")]
     pub recipe: String,
+    /// Train on this dataset (e.g. recipe demos merged with `collect --policy` rollouts;
+    /// copied, then rewarded) instead of collecting the recipe, which still names the tasks.
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
     /// Model preset (`small` or `paper` with cameras need CPU hours per row).
     #[arg(long, value_enum, default_value_t = Preset::Tiny)]
     pub preset: Preset,
@@ -80,6 +84,7 @@ impl StudyArgs {
     pub fn config(&self) -> Result<StudyConfig> {
         Ok(StudyConfig {
             recipe: self.recipe.clone(),
+            dataset: self.dataset.clone(),
             preset: self.preset,
             pretrain_steps: self.pretrain_steps,
             finetune_steps: self.finetune_steps,
