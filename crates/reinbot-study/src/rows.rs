@@ -78,6 +78,25 @@ pub fn table1_rows() -> Vec<Row> {
         Row::new("ReinboT (sub-goal sparse)", Variant::Reinbot, SubgoalSparse),
         Row::new("ReinboT (dense, single)", Variant::Reinbot, DenseSingle),
         Row::new("ReinboT (dense, full)", Variant::Reinbot, DenseFull),
+        // The RTG head as an auxiliary loss only: the action decoder reads nothing of it.
+        Row {
+            hidden_to_actions: false,
+            ..Row::new(
+                "ReinboT (dense, full, no hidden)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
+        // Nothing of the RTG branch but its [RTG] query token: GR-1 plus one idle token.
+        Row {
+            hidden_to_actions: false,
+            rtg_weight: Some(0.0),
+            ..Row::new(
+                "ReinboT (dense, full, no hidden, λ = 0)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
         Row {
             conditioning: RtgConditioning::Value,
             ..Row::new("ReinboT (dense, full, value)", Variant::Reinbot, DenseFull)
@@ -245,6 +264,8 @@ mod tests {
             [
                 "GR-1 (all data)",
                 "ReinboT (dense, full)",
+                "ReinboT (dense, full, no hidden)",
+                "ReinboT (dense, full, no hidden, λ = 0)",
                 "ReinboT (dense, full, value)",
                 "ReinboT (dense, full, outcome)",
                 "ReinboT (dense, full, success)",
