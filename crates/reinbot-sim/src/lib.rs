@@ -22,6 +22,8 @@
 //!   and two held-out instructions.
 //! - **Experts**: a scripted phase planner per task ([`expert`]) whose demos vary with a seed
 //!   in speed, path directness, pauses and jerkiness, plus Gaussian action noise.
+//! - **Scenes**: four table layouts as CALVIN's environments A–D ([`layout::Layout`], chosen by
+//!   `SimConfig::scene`): the fixtures stand elsewhere and the table looks different.
 //! - **Chains**: the CALVIN protocol's 5-task chains ([`chain`]), and [`VecEnv`] for stepping
 //!   many environments on worker threads.
 
