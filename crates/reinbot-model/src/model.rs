@@ -250,10 +250,12 @@ impl ReinboT {
     ) -> Result<(Tensor<4>, Option<RtgPrediction>, Tensor<3>), ModelError> {
         let x = self.tokens(obs, layout)?;
         let out = self.backbone.forward(x, layout, Some(obs.valid.clone()));
-        let rtg = self
-            .rtg_decoder
-            .as_ref()
-            .map(|d| d.forward(Self::slot(&out, layout, Slot::RtgQuery), obs.valid.clone()));
+        let detach = self.config.rtg.as_ref().is_some_and(|r| r.detach_backbone);
+        let rtg = self.rtg_decoder.as_ref().map(|d| {
+            let query = Self::slot(&out, layout, Slot::RtgQuery);
+            let query = if detach { query.detach() } else { query };
+            d.forward(query, obs.valid.clone())
+        });
         let action = Self::slot(&out, layout, Slot::ActionQuery);
         Ok((out, rtg, action))
     }

@@ -89,6 +89,7 @@ fn small() -> PresetSpec {
                 conditioning: reinbot_core::RtgConditioning::Hidden,
                 value_dropout: 0.0,
                 hidden_to_actions: true,
+                detach_backbone: false,
             }),
             cvae: CvaeConfig {
                 latent: 16,

@@ -491,6 +491,39 @@ fn without_hidden_to_actions_the_action_loss_does_not_reach_the_rtg_decoder() {
 }
 
 #[test]
+fn a_detached_rtg_decoder_sends_no_gradient_into_the_backbone() {
+    for detach in [false, true] {
+        let mut cfg = tiny();
+        cfg.rtg.as_mut().unwrap().detach_backbone = detach;
+        let device = Device::flex().autodiff();
+        device.seed(7);
+        let net = cfg.init(&device).unwrap();
+        let batch = synthetic_batch(&cfg, 4, 1, &device);
+        let (losses, _) = net.loss(&batch).unwrap();
+        let grads = losses.rtg.unwrap().backward();
+        let reached = |module: &dyn Fn(&mut GradCheck)| {
+            let mut check = GradCheck {
+                grads: &grads,
+                path: vec![],
+                missing: vec![],
+                checked: 0,
+            };
+            module(&mut check);
+            assert!(check.checked > 0);
+            check.checked - check.missing.len()
+        };
+        let backbone = reached(&|c| net.backbone.visit(c));
+        assert_eq!(
+            backbone > 0,
+            !detach,
+            "detach_backbone = {detach}: the RTG loss reached {backbone} backbone parameters"
+        );
+        // The RTG decoder itself still learns.
+        assert!(reached(&|c| net.rtg_decoder.as_ref().unwrap().visit(c)) > 0);
+    }
+}
+
+#[test]
 fn a_checkpoint_config_from_before_hidden_to_actions_reads_as_the_paper() {
     let cfg = tiny();
     let mut json = serde_json::to_value(&cfg).unwrap();

@@ -22,6 +22,8 @@ pub struct Row {
     pub conditioning: RtgConditioning,
     /// Whether the action decoder reads ĝ_hidden (the paper's, by default).
     pub hidden_to_actions: bool,
+    /// The RTG decoder's gradient stops at the backbone (off by default, as in the paper).
+    pub detach_backbone: bool,
     /// Pre-training on these sources only (empty: all data). A diagnostic, not a method: it
     /// needs labels of quality that the methods do not get.
     pub sources: Vec<Source>,
@@ -41,6 +43,7 @@ impl Row {
             rtg_weight: None,
             conditioning: RtgConditioning::Hidden,
             hidden_to_actions: true,
+            detach_backbone: false,
             sources: Vec::new(),
         }
     }
@@ -83,6 +86,15 @@ pub fn table1_rows() -> Vec<Row> {
             hidden_to_actions: false,
             ..Row::new(
                 "ReinboT (dense, full, no hidden)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
+        // The return estimated from what the action loss alone shapes.
+        Row {
+            detach_backbone: true,
+            ..Row::new(
+                "ReinboT (dense, full, detached)",
                 Variant::Reinbot,
                 DenseFull,
             )
@@ -265,6 +277,7 @@ mod tests {
                 "GR-1 (all data)",
                 "ReinboT (dense, full)",
                 "ReinboT (dense, full, no hidden)",
+                "ReinboT (dense, full, detached)",
                 "ReinboT (dense, full, no hidden, λ = 0)",
                 "ReinboT (dense, full, value)",
                 "ReinboT (dense, full, outcome)",

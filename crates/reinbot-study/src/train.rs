@@ -36,6 +36,7 @@ fn stage_config(
     if let Some(r) = t.model.rtg.as_mut() {
         r.conditioning = row.conditioning;
         r.hidden_to_actions = row.hidden_to_actions;
+        r.detach_backbone = row.detach_backbone;
     }
     t.data.sources = row.sources.clone();
     t.stage = stage;

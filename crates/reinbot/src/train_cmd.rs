@@ -57,6 +57,10 @@ pub struct TrainArgs {
     /// outcome or success conditioning the value is all it reads of the return).
     #[arg(long)]
     no_hidden_to_actions: bool,
+    /// The RTG decoder's gradient stops at the backbone: the return is estimated from features
+    /// the action loss alone shapes (ours; the paper lets it through).
+    #[arg(long)]
+    detach_rtg: bool,
     /// Weight of the outcome loss with outcome or success conditioning [default: 1].
     #[arg(long)]
     outcome_weight: Option<f64>,
@@ -160,6 +164,9 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
         }
         if args.no_hidden_to_actions {
             r.hidden_to_actions = false;
+        }
+        if args.detach_rtg {
+            r.detach_backbone = true;
         }
     }
     if let Some(w) = args.outcome_weight {
