@@ -25,6 +25,15 @@ fn bar(show: bool, stage: &str) -> ProgressBar {
     bar
 }
 
+/// Whether `data` holds a rewarded dataset to reuse (never when `force`).
+fn rewarded_already(data: &Path, force: bool) -> bool {
+    let reuse = !force && data.join("meta").join(CONFIG_FILE).exists();
+    if reuse {
+        tracing::info!("using the dataset in {}", data.display());
+    }
+    reuse
+}
+
 /// Collects `recipe` into `data` and computes its rewards under `rewards`, unless a rewarded
 /// dataset is already there and `force` is off. Returns `data`.
 pub fn prepare_dataset(
@@ -34,8 +43,7 @@ pub fn prepare_dataset(
     force: bool,
     progress: bool,
 ) -> Result<PathBuf, StudyError> {
-    if data.join("meta").join(CONFIG_FILE).exists() && !force {
-        tracing::info!("using the dataset in {}", data.display());
+    if rewarded_already(data, force) {
         return Ok(data.to_path_buf());
     }
     let b = bar(progress, "collect");
@@ -63,8 +71,7 @@ pub fn prepare_given_dataset(
     force: bool,
     progress: bool,
 ) -> Result<PathBuf, StudyError> {
-    if data.join("meta").join(CONFIG_FILE).exists() && !force {
-        tracing::info!("using the dataset in {}", data.display());
+    if rewarded_already(data, force) {
         return Ok(data.to_path_buf());
     }
     let b = bar(progress, "copy");

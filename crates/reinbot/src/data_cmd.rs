@@ -121,12 +121,7 @@ pub fn run_import(cmd: ImportCommand) -> Result<()> {
                 overwrite: force,
                 ..Default::default()
             };
-            let bar = ProgressBar::new(1);
-            bar.set_style(
-                ProgressStyle::with_template("import [{bar:30}] {pos}/{len} episodes, eta {eta}")
-                    .expect("static template")
-                    .progress_chars("=> "),
-            );
+            let bar = count_bar("import", "episodes");
             let s = reinbot_data::calvin::import(&dir, &out, &opts, &|done, total| {
                 bar.set_length(total as u64);
                 bar.set_position(done as u64);
@@ -145,6 +140,19 @@ pub fn run_import(cmd: ImportCommand) -> Result<()> {
     Ok(())
 }
 
+/// A bar counting `unit`s of a `stage` whose total the first tick sets.
+fn count_bar(stage: &str, unit: &str) -> ProgressBar {
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{stage} [{{bar:30}}] {{pos}}/{{len}} {unit}, eta {{eta}}"
+        ))
+        .expect("static template")
+        .progress_chars("=> "),
+    );
+    bar
+}
+
 pub fn run_collect(args: CollectArgs) -> Result<()> {
     if let Some(run) = &args.policy {
         return run_rollouts(&args, run);
@@ -153,12 +161,7 @@ pub fn run_collect(args: CollectArgs) -> Result<()> {
     if let Some(s) = args.seed {
         recipe.seed = s;
     }
-    let bar = ProgressBar::new(1);
-    bar.set_style(
-        ProgressStyle::with_template("collect [{bar:30}] {pos}/{len} jobs, eta {eta}")
-            .expect("static template")
-            .progress_chars("=> "),
-    );
+    let bar = count_bar("collect", "jobs");
     let summary = collect(
         &recipe,
         &args.out,
@@ -247,12 +250,7 @@ fn run_rollouts(args: &CollectArgs, run: &std::path::Path) -> Result<()> {
 pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
     match cmd {
         DatasetCommand::Merge { inputs, out, force } => {
-            let bar = ProgressBar::new(1);
-            bar.set_style(
-                ProgressStyle::with_template("merge [{bar:30}] {pos}/{len} episodes, eta {eta}")
-                    .expect("static template")
-                    .progress_chars("=> "),
-            );
+            let bar = count_bar("merge", "episodes");
             let s = reinbot_data::merge::merge(&inputs, &out, force, &|done, total| {
                 bar.set_length(total as u64);
                 bar.set_position(done as u64);
