@@ -7,19 +7,22 @@
 //! - [`image`]: RGB images, PNG bytes, PNG and GIF files.
 //! - [`plot`]: the figure canvas.
 //! - [`processor`]: raw robot values ↔ the network's normalised inputs and outputs.
+//! - [`shard`]: one part of a job that is parallel by episode (`--shard I/N`).
 
 pub mod columns;
 pub mod image;
 pub mod plot;
 pub mod processor;
+pub mod shard;
 pub mod vocab;
 
 pub use image::Image;
 pub use processor::Processor;
+pub use shard::Shard;
 pub use vocab::{
-    CameraRole, ChunkExecution, FailureMode, PerComponent, Preset, RewardComponent, RewardMode,
-    RewardPreset, RtgConditioning, RtgScale, RwrWeighting, SceneName, Source, Stage, Suite,
-    UnknownName, Variant,
+    AdvantageSignal, CameraRole, ChunkExecution, FailureMode, PerComponent, Preset,
+    RewardComponent, RewardMode, RewardPreset, RtgConditioning, RtgScale, RwrWeighting, SceneName,
+    Source, Stage, Suite, UnknownName, Variant,
 };
 
 /// Errors from writing images.

@@ -18,6 +18,12 @@ pub struct Processor {
     pub state_std: Vec<f32>,
     pub action_mean: Vec<f32>,
     pub action_std: Vec<f32>,
+    /// Normalisation of the scene-state token's input (`observation.environment_state`);
+    /// empty when the network has no scene token (and in checkpoints made before it existed).
+    #[serde(default)]
+    pub scene_mean: Vec<f32>,
+    #[serde(default)]
+    pub scene_std: Vec<f32>,
     /// RTG targets are divided by this (1 for raw returns; see `RtgScale`).
     pub rtg_scale: f32,
     pub reward_mode: RewardMode,
@@ -47,6 +53,8 @@ impl Processor {
             state_std: vec![1.0; s],
             action_mean: vec![0.0; a],
             action_std: vec![1.0; a],
+            scene_mean: Vec::new(),
+            scene_std: Vec::new(),
             rtg_scale: 1.0,
             reward_mode: RewardMode::DenseFull,
             components: [true; _],
@@ -73,6 +81,20 @@ impl Processor {
             .map(|(k, &i)| (raw[i] - self.state_mean[k]) / self.state_std[k])
             .collect();
         (arm, (raw[self.state_gripper] > 0.0) as i64)
+    }
+
+    /// Values a raw scene-state row must have (0 without a scene token).
+    pub fn scene_len(&self) -> usize {
+        self.scene_mean.len()
+    }
+
+    /// A raw scene-state row → the scene token's normalised input (its first
+    /// [`Self::scene_len`] values; the caller checks the length).
+    pub fn scene(&self, raw: &[f32]) -> Vec<f32> {
+        raw.iter()
+            .zip(self.scene_mean.iter().zip(&self.scene_std))
+            .map(|(x, (m, s))| (x - m) / s)
+            .collect()
     }
 
     /// A raw action row → (normalised arm part, gripper open 0/1).

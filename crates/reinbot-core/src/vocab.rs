@@ -379,6 +379,20 @@ impl CameraRole {
 }
 
 vocabulary! {
+    /// What the advantage of an advantage-weighted action loss measures (**ours**).
+    "advantage signal", pub enum AdvantageSignal {
+        Return = "return": "the return-to-go against the RTG head's prediction, standardised per batch",
+        Outcome = "outcome": "the episode's success against the head's predicted success",
+    }
+}
+
+impl Default for AdvantageSignal {
+    fn default() -> Self {
+        AdvantageSignal::Return
+    }
+}
+
+vocabulary! {
     /// Named network and training sizes.
     "preset", pub enum Preset {
         Tiny = "tiny": "tests: a network that trains in seconds",

@@ -12,7 +12,7 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use reinbot_core::{FailureMode, SceneName};
+use reinbot_core::{FailureMode, SceneName, Shard};
 use reinbot_sim::{
     ACTION_DIM, ChainSampler, Env, ExpertEpisode, ExpertStyle, Observation, SimConfig, Task,
     prepare, run_expert, run_failure,
@@ -719,9 +719,33 @@ pub fn collect(
     overwrite: bool,
     tick: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CollectSummary, DataError> {
-    let jobs = recipe.jobs()?;
+    collect_shard(recipe, Shard::WHOLE, out, workers, overwrite, tick)
+}
+
+/// [`collect`] for one part of the recipe's jobs (an episode each, or a chain's episodes):
+/// every job keeps the seed it has in the unsharded run, so merging the parts in order
+/// (`reinbot dataset merge`) gives the unsharded dataset.
+pub fn collect_shard(
+    recipe: &Recipe,
+    shard: Shard,
+    out: &Path,
+    workers: usize,
+    overwrite: bool,
+    tick: &(dyn Fn(usize, usize) + Sync),
+) -> Result<CollectSummary, DataError> {
+    let all = recipe.jobs()?;
+    let part = shard.range(all.len());
+    let first = part.start;
+    let jobs = &all[part];
     if jobs.is_empty() {
-        return Err(DataError::Invalid("the recipe asks for no episodes".into()));
+        return Err(DataError::Invalid(if all.is_empty() {
+            "the recipe asks for no episodes".into()
+        } else {
+            format!(
+                "shard {shard} of the recipe's {} jobs is empty (use fewer shards)",
+                all.len()
+            )
+        }));
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(workers)
@@ -746,7 +770,9 @@ pub fn collect(
                 .enumerate()
                 .map_init(
                     || SceneEnvs::new(&recipe.sim),
-                    |envs, (i, job)| run_job(recipe, envs.get(job.scene), *job, b * batch + i),
+                    |envs, (i, job)| {
+                        run_job(recipe, envs.get(job.scene), *job, first + b * batch + i)
+                    },
                 )
                 .collect()
         });

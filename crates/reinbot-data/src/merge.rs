@@ -41,14 +41,7 @@ pub fn merge(
         )));
     }
     let total: usize = datasets.iter().map(|d| d.num_episodes()).sum();
-    let mut writer = DatasetWriter::create(
-        out,
-        WriterOptions {
-            fps,
-            overwrite,
-            ..Default::default()
-        },
-    )?;
+    let mut writer = DatasetWriter::create(out, WriterOptions::like(&datasets[0], overwrite))?;
     let mut done = 0;
     for ds in &datasets {
         for i in 0..ds.num_episodes() {
@@ -60,7 +53,8 @@ pub fn merge(
     writer.finish()
 }
 
-fn same_file(a: &Path, b: &Path) -> bool {
+/// Whether two paths name the same existing file or directory.
+pub fn same_file(a: &Path, b: &Path) -> bool {
     match (a.canonicalize(), b.canonicalize()) {
         (Ok(a), Ok(b)) => a == b,
         _ => false,

@@ -103,7 +103,8 @@ impl Policy for NetworkPolicy {
             images.push(per);
         }
         let states: Vec<&[f32]> = obs.iter().map(|o| &o.robot_obs[..]).collect();
-        let actions = self.step(slots, &images, &states)?;
+        let scenes: Vec<&[f32]> = obs.iter().map(|o| &o.scene_obs[..]).collect();
+        let actions = self.step(slots, &images, &states, &scenes)?;
         actions
             .into_iter()
             .map(|a| {

@@ -121,6 +121,10 @@ pub struct RtgConfig {
     /// cost the actions about 0.35 average length.
     #[serde(default)]
     pub detach_backbone: bool,
+    /// The head also predicts the episode's outcome whatever the conditioning (**ours**; the
+    /// outcome-weighted action loss needs it).
+    #[serde(default)]
+    pub predict_outcome: bool,
 }
 
 fn yes() -> bool {
@@ -130,10 +134,11 @@ fn yes() -> bool {
 impl RtgConfig {
     /// Whether the RTG head also predicts the episode's outcome (after the RTG vector).
     pub fn predicts_outcome(&self) -> bool {
-        matches!(
-            self.conditioning,
-            RtgConditioning::Outcome | RtgConditioning::Success
-        )
+        self.predict_outcome
+            || matches!(
+                self.conditioning,
+                RtgConditioning::Outcome | RtgConditioning::Success
+            )
     }
 
     /// Outputs of the RTG head: the RTG vector, then the outcome where it is predicted.
@@ -195,6 +200,17 @@ pub struct LossConfig {
     /// outcome is 0 or 1, so λ (sized for raw returns of order 10) would leave it untrained.
     #[serde(default = "default_outcome_weight")]
     pub outcome: f64,
+    /// Advantage weighting of the action terms (**ours**, IQL's policy extraction on
+    /// ReinboT's expectile head): each step's action loss is weighted by exp(β·Â), Â the
+    /// step's advantage g − ĝ (true minus predicted return-to-go, summed over the RTG vector,
+    /// ĝ detached) standardised over the batch, clipped at 20 and scaled to mean 1. 0 (the
+    /// default, the paper's) weighs every step alike.
+    #[serde(default)]
+    pub advantage_beta: f64,
+    /// What that advantage measures; `outcome` needs the head's outcome
+    /// (`rtg.predict_outcome`), and is not standardised (it lies in [−1, 1]).
+    #[serde(default)]
+    pub advantage_signal: reinbot_core::AdvantageSignal,
 }
 
 fn default_outcome_weight() -> f64 {
@@ -211,6 +227,8 @@ impl Default for LossConfig {
             kl: 1.0,
             smooth_l1_beta: 1.0,
             outcome: default_outcome_weight(),
+            advantage_beta: 0.0,
+            advantage_signal: Default::default(),
         }
     }
 }
@@ -247,14 +265,19 @@ impl ModelConfig {
     /// A processor that leaves values as they are, for this network's sizes (benchmarks and
     /// tests of untrained networks).
     pub fn identity_processor(&self) -> reinbot_core::Processor {
-        reinbot_core::Processor::identity(
+        let mut p = reinbot_core::Processor::identity(
             self.embodiment.state_arm_dim,
             self.embodiment.action_arm_dim,
             self.cameras
                 .iter()
                 .map(|c| (c.key.clone(), c.size))
                 .collect(),
-        )
+        );
+        if let Some(d) = self.embodiment.scene_dim {
+            p.scene_mean = vec![0.0; d];
+            p.scene_std = vec![1.0; d];
+        }
+        p
     }
 
     /// The GR-1 baseline of this config: no RTG branch.

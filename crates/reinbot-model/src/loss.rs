@@ -7,6 +7,7 @@ use burn::prelude::*;
 use crate::config::{LossConfig, ModelConfig, RtgConditioning};
 use crate::model::TrainOutput;
 use crate::vision::patchify;
+use reinbot_core::AdvantageSignal;
 
 /// The targets of a batch of windows [b, t, …].
 #[derive(Debug, Clone)]
@@ -101,6 +102,48 @@ pub fn expectile<const D: usize>(prediction: Tensor<D>, target: Tensor<D>, m: f6
     weight * diff.powi_scalar(2)
 }
 
+/// The most an advantage weight may be, before the weights are scaled to mean 1 (AWR's clip).
+const MAX_ADVANTAGE_WEIGHT: f64 = 20.0;
+
+/// Per-step advantage weights [b, t] (no gradient): exp(β·Â) with Â = Σ_d (g − ĝ) standardised
+/// over the valid steps, clipped at [`MAX_ADVANTAGE_WEIGHT`], scaled to mean 1 over the valid
+/// steps (0 at padding).
+pub fn advantage_weights(
+    predicted: Tensor<3>,
+    target: Tensor<3>,
+    valid: &Tensor<2>,
+    beta: f64,
+) -> Tensor<2> {
+    let [b, t, _] = target.dims();
+    let advantage = (target - predicted.detach()).sum_dim(2).reshape([b, t]);
+    let mean = masked_mean(advantage.clone(), valid.clone());
+    let centred = advantage - mean.reshape([1, 1]).expand([b, t]);
+    let var = masked_mean(centred.clone().powi_scalar(2), valid.clone());
+    let scaled = centred / (var.sqrt() + 1e-6).reshape([1, 1]).expand([b, t]);
+    let w = (scaled * beta).clamp_max(MAX_ADVANTAGE_WEIGHT.ln()).exp() * valid.clone();
+    let norm = masked_mean(w.clone(), valid.clone()).clamp_min(1e-6);
+    (w / norm.reshape([1, 1]).expand([b, t])).detach()
+}
+
+/// Per-step weights [b, t] (no gradient) from the episode's outcome o ∈ {0, 1} against the
+/// head's predicted outcome ô: exp(β·(o − ô)), scaled to mean 1 over the valid steps. A
+/// failure from a state the head expects to succeed from counts e^{−β·ô} as much.
+pub fn outcome_advantage_weights(
+    predicted: Tensor<3>,
+    outcome: Tensor<3>,
+    valid: &Tensor<2>,
+    beta: f64,
+) -> Tensor<2> {
+    let [b, t, _] = outcome.dims();
+    let advantage = (outcome - predicted.detach()).reshape([b, t]);
+    let w = (advantage * beta)
+        .clamp_max(MAX_ADVANTAGE_WEIGHT.ln())
+        .exp()
+        * valid.clone();
+    let norm = masked_mean(w.clone(), valid.clone()).clamp_min(1e-6);
+    (w / norm.reshape([1, 1]).expand([b, t])).detach()
+}
+
 /// Smooth L1 (Huber / β), per entry.
 pub fn smooth_l1<const D: usize>(prediction: Tensor<D>, target: Tensor<D>, beta: f64) -> Tensor<D> {
     let d = (prediction - target).abs();
@@ -138,11 +181,39 @@ pub fn reinbot_loss(
     let n = b * t;
     let valid = y.valid.clone();
     let present = y.chunk_present.clone() * valid.clone().reshape([b, t, 1]);
-    let weight = y
+    let mut weight = y
         .action_weight
         .clone()
         .map(|w| w.reshape([b, t, 1]))
         .unwrap_or_else(|| valid.clone().reshape([b, t, 1]).ones_like());
+    if loss.advantage_beta > 0.0 {
+        let w = match (loss.advantage_signal, &out.rtg) {
+            (AdvantageSignal::Return, Some(pred)) => y.rtg.as_ref().map(|target| {
+                advantage_weights(
+                    pred.rtg.clone(),
+                    target.clone(),
+                    &valid,
+                    loss.advantage_beta,
+                )
+            }),
+            (AdvantageSignal::Outcome, Some(pred)) => pred
+                .outcome
+                .as_ref()
+                .zip(y.outcome.as_ref())
+                .map(|(p, target)| {
+                    outcome_advantage_weights(
+                        p.clone(),
+                        target.clone(),
+                        &valid,
+                        loss.advantage_beta,
+                    )
+                }),
+            _ => None,
+        };
+        if let Some(w) = w {
+            weight = weight * w.reshape([b, t, 1]);
+        }
+    }
     let weighted = present.clone() * weight;
 
     let arm_pred = out.actions.arm.clone().reshape([b, t, k, arm_dim]);
@@ -287,6 +358,43 @@ mod tests {
             &vals(kl_standard_normal(mu, logvar)),
             &[0.5, 0.5 * (2.0 - 1.0 - 2f32.ln())],
         );
+    }
+
+    #[test]
+    fn advantage_weights_favour_returns_above_the_prediction_and_ignore_padding() {
+        let device = Device::flex();
+        // One window of four steps, a 2-wide RTG vector; the last step is padding.
+        let predicted =
+            Tensor::<3>::from_floats([[[5.0, 5.0], [5.0, 5.0], [5.0, 5.0], [0.0, 0.0]]], &device);
+        let target = Tensor::<3>::from_floats(
+            [[[9.0, 9.0], [5.0, 5.0], [1.0, 1.0], [100.0, 100.0]]],
+            &device,
+        );
+        let valid = Tensor::<2>::from_floats([[1.0, 1.0, 1.0, 0.0]], &device);
+        let w =
+            vals(advantage_weights(predicted.clone(), target.clone(), &valid, 1.0).reshape([4]));
+        assert!(w[0] > w[1] && w[1] > w[2], "{w:?}");
+        assert_eq!(w[3], 0.0);
+        close(&[(w[0] + w[1] + w[2]) / 3.0], &[1.0]);
+        // Advantages 8, 0, −8 over the valid steps: standardised ±√1.5, weights ∝ e^{±√1.5}.
+        let e = 1.5f32.sqrt().exp();
+        let z = (e + 1.0 + 1.0 / e) / 3.0;
+        close(&w[..3], &[e / z, 1.0 / z, 1.0 / e / z]);
+        // A larger β sharpens them.
+        let sharp = vals(advantage_weights(predicted, target, &valid, 3.0).reshape([4]));
+        assert!(sharp[0] > w[0] && sharp[2] < w[2], "{sharp:?}");
+    }
+
+    #[test]
+    fn outcome_weights_discount_failures_from_states_expected_to_succeed() {
+        let device = Device::flex();
+        let predicted = Tensor::<3>::from_floats([[[0.9], [0.9], [0.2], [0.5]]], &device);
+        let outcome = Tensor::<3>::from_floats([[[1.0], [0.0], [1.0], [1.0]]], &device);
+        let valid = Tensor::<2>::from_floats([[1.0, 1.0, 1.0, 0.0]], &device);
+        let w = vals(outcome_advantage_weights(predicted, outcome, &valid, 2.0).reshape([4]));
+        let raw = [(2.0f32 * 0.1).exp(), (2.0f32 * -0.9).exp(), (2.0f32 * 0.8).exp()];
+        let mean = raw.iter().sum::<f32>() / 3.0;
+        close(&w, &[raw[0] / mean, raw[1] / mean, raw[2] / mean, 0.0]);
     }
 
     #[test]

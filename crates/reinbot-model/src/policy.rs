@@ -20,6 +20,8 @@ struct Slot {
     instruction: String,
     frames: Vec<VecDeque<Tensor<2>>>,
     states: VecDeque<(Vec<f32>, i64)>,
+    /// Normalised scene-state rows (empty without a scene token).
+    scenes: VecDeque<Vec<f32>>,
     queued: VecDeque<Vec<f32>>,
     /// (step made, chunk) for temporal ensembling.
     chunks: VecDeque<(usize, Vec<Vec<f32>>)>,
@@ -106,12 +108,14 @@ impl NetworkPolicy {
 
     /// Appends each slot's newest observation to its window: the frames of every camera
     /// (`images[i][c]`, model camera order) are encoded now, all slots of a camera in one batch;
-    /// `states[i]` is the raw state row.
+    /// `states[i]` is the raw state row, `scenes[i]` the raw scene-state row (only read, and
+    /// then required, when the network has a scene-state token; pass `&[]` otherwise).
     pub fn observe(
         &mut self,
         slots: &[usize],
         images: &[Vec<&Image>],
         states: &[&[f32]],
+        scenes: &[&[f32]],
     ) -> Result<(), ModelError> {
         let cfg = self.net.config().clone();
         let t = cfg.backbone.history;
@@ -125,6 +129,15 @@ impl NetworkPolicy {
                     "the state has {} values; the processor reads index {}",
                     states[i].len(),
                     need - 1
+                )));
+            }
+            let scene_len = self.processor.scene_len();
+            if scene_len > 0 && scenes.get(i).is_none_or(|row| row.len() < scene_len) {
+                return Err(ModelError::Input(format!(
+                    "the model reads a scene state of {scene_len} values; got {}",
+                    scenes
+                        .get(i)
+                        .map_or("none".to_string(), |r| r.len().to_string())
                 )));
             }
         }
@@ -154,6 +167,12 @@ impl NetworkPolicy {
             if slot.states.len() > t {
                 slot.states.pop_front();
             }
+            if self.processor.scene_len() > 0 {
+                slot.scenes.push_back(self.processor.scene(scenes[i]));
+                if slot.scenes.len() > t {
+                    slot.scenes.pop_front();
+                }
+            }
         }
         Ok(())
     }
@@ -173,6 +192,7 @@ impl NetworkPolicy {
                 .map(|_| VecDeque::new())
                 .collect(),
             states: VecDeque::new(),
+            scenes: VecDeque::new(),
             queued: VecDeque::new(),
             chunks: VecDeque::new(),
             step: 0,
@@ -187,6 +207,8 @@ impl NetworkPolicy {
         let h = cfg.backbone.hidden;
         let per_frame = cfg.resampler.latents + 1;
         let mut state_arm = Vec::with_capacity(b * t * cfg.embodiment.state_arm_dim);
+        let scene_dim = cfg.embodiment.scene_dim.unwrap_or(0);
+        let mut scene = Vec::with_capacity(b * t * scene_dim);
         let mut open = Vec::with_capacity(b * t);
         let mut valid = Vec::with_capacity(b * t);
         let mut frames: Vec<Vec<Tensor<2>>> = vec![Vec::new(); cfg.cameras.len()];
@@ -204,6 +226,12 @@ impl NetworkPolicy {
                 state_arm.extend(arm);
                 open.push(*o);
                 valid.push(true);
+            }
+            if scene_dim > 0 {
+                scene.extend(std::iter::repeat_n(0.0, pad * scene_dim));
+                for row in &slot.scenes {
+                    scene.extend(row);
+                }
             }
             for (c, deque) in slot.frames.iter().enumerate() {
                 for _ in 0..pad {
@@ -225,7 +253,10 @@ impl NetworkPolicy {
             .reshape([b, t, cfg.embodiment.state_arm_dim]),
             gripper_open: Tensor::<1, Int>::from_data(TensorData::new(open, [b * t]), d)
                 .reshape([b, t]),
-            scene: None,
+            scene: cfg.embodiment.scene_dim.map(|width| {
+                Tensor::<1>::from_data(TensorData::new(scene, [b * t * width]), d)
+                    .reshape([b, t, width])
+            }),
             frames: frames
                 .into_iter()
                 .map(|f| Tensor::stack::<3>(f, 0).reshape([b, t, per_frame, h]))
@@ -275,9 +306,10 @@ impl NetworkPolicy {
         slots: &[usize],
         images: &[Vec<&Image>],
         states: &[&[f32]],
+        scenes: &[&[f32]],
     ) -> Result<Vec<Vec<f32>>, ModelError> {
         let chunk_len = self.net.config().embodiment.chunk;
-        self.observe(slots, images, states)?;
+        self.observe(slots, images, states, scenes)?;
         let need: Vec<usize> = slots
             .iter()
             .copied()

@@ -90,6 +90,7 @@ fn small() -> PresetSpec {
                 value_dropout: 0.0,
                 hidden_to_actions: true,
                 detach_backbone: false,
+                predict_outcome: false,
             }),
             cvae: CvaeConfig {
                 latent: 16,

@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use rayon::prelude::*;
+use reinbot_core::Shard;
 use reinbot_data::episode::{ACTION, REWARD, STATE};
 use reinbot_data::lerobot::{DatasetWriter, LeRobotDataset, WriterOptions};
 use reinbot_data::{Column, DataError, Episode};
@@ -191,32 +192,65 @@ pub fn reward_dataset(
             computed: false,
         });
     }
+    // Written next to the dataset, then renamed over it.
+    reward_into(ds, root, cfg, Shard::WHOLE, root, true, workers, tick)
+}
+
+/// Rewards one part of the dataset at `root` into a new dataset at `out` (its episodes only,
+/// atomically), with the whole dataset's state normalisation, so that merging the parts in
+/// order (`reinbot dataset merge`) gives what [`reward_dataset`] writes. An existing `out` is
+/// replaced only with `overwrite`.
+#[allow(clippy::too_many_arguments)]
+pub fn reward_shard(
+    root: &Path,
+    cfg: &RewardConfig,
+    shard: Shard,
+    out: &Path,
+    overwrite: bool,
+    workers: usize,
+    tick: &(dyn Fn(usize, usize) + Sync),
+) -> Result<RewardSummary, RewardError> {
+    let ds = LeRobotDataset::open(root)?;
+    if reinbot_data::merge::same_file(root, out) {
+        return Err(DataError::Invalid(format!(
+            "{}: a shard's rewards go to a new dataset (--shard-out), not over the input",
+            out.display()
+        ))
+        .into());
+    }
+    if shard.range(ds.num_episodes()).is_empty() {
+        return Err(DataError::Invalid(format!(
+            "{}: shard {shard} of its {} episodes is empty (use fewer shards)",
+            root.display(),
+            ds.num_episodes()
+        ))
+        .into());
+    }
+    reward_into(ds, root, cfg, shard, out, overwrite, workers, tick)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn reward_into(
+    ds: LeRobotDataset,
+    root: &Path,
+    cfg: &RewardConfig,
+    shard: Shard,
+    out: &Path,
+    overwrite: bool,
+    workers: usize,
+    tick: &(dyn Fn(usize, usize) + Sync),
+) -> Result<RewardSummary, RewardError> {
     let (mean, std) = state_normalisation(&ds, root)?;
     let fps = ds.fps() as f32;
     let pool = worker_pool(workers)?;
     let start = std::time::Instant::now();
-    let robot_type = ds.info().robot_type.clone().unwrap_or_default();
-    // Written next to the dataset, then renamed over it.
-    let mut writer = DatasetWriter::create(
-        root,
-        WriterOptions {
-            fps: ds.fps(),
-            robot_type,
-            overwrite: true,
-            feature_names: ds
-                .features()
-                .iter()
-                .filter(|(_, f)| !f.names.is_null())
-                .map(|(k, f)| (k.clone(), f.names.clone()))
-                .collect(),
-            ..Default::default()
-        },
-    )?;
+    let mut writer = DatasetWriter::create(out, WriterOptions::like(&ds, overwrite))?;
     let data_file = root.join("data").display().to_string();
-    let n = ds.num_episodes();
+    let episodes: Vec<usize> = shard.range(ds.num_episodes()).collect();
+    let n = episodes.len();
     let batch = pool.current_num_threads() * 4;
-    let mut done = 0;
-    for chunk in (0..n).collect::<Vec<_>>().chunks(batch) {
+    let (mut done, mut frames) = (0, 0);
+    for chunk in episodes.chunks(batch) {
         let results: Vec<Result<Episode, RewardError>> = pool.install(|| {
             chunk
                 .par_iter()
@@ -229,29 +263,27 @@ pub fn reward_dataset(
                 .collect()
         });
         for ep in results {
-            writer.add(&ep?)?;
+            let ep = ep?;
+            frames += ep.len();
+            writer.add(&ep)?;
             done += 1;
         }
         tick(done, n);
     }
-    let frames = ds.num_frames();
     drop(ds);
     writer.finish()?;
-    let meta = json!({ "config": cfg_json, "columns": [COMPONENTS, SUBGOAL_INDEX, IS_SUBGOAL, SPARSE, SUBGOAL_SPARSE, REWARD, RTG, RTG_SPARSE, RTG_SUBGOAL_SPARSE] });
-    let path = root.join("meta").join(CONFIG_FILE);
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(
-        &tmp,
-        serde_json::to_string_pretty(&meta).expect("serialises"),
-    )
-    .map_err(|e| DataError::Io {
-        path: tmp.display().to_string(),
-        source: e,
-    })?;
-    std::fs::rename(&tmp, &path).map_err(|e| DataError::Io {
-        path: path.display().to_string(),
-        source: e,
-    })?;
+    let meta = json!({
+        "config": serde_json::to_value(cfg).expect("config serialises"),
+        "columns": [COMPONENTS, SUBGOAL_INDEX, IS_SUBGOAL, SPARSE, SUBGOAL_SPARSE, REWARD, RTG, RTG_SPARSE, RTG_SUBGOAL_SPARSE],
+        // What the rewards depend on beyond the episode itself: parts of one dataset share it.
+        "state_normalisation": { "mean": mean, "std": std },
+    });
+    write_reward_meta(
+        out,
+        serde_json::to_string_pretty(&meta)
+            .expect("serialises")
+            .as_bytes(),
+    )?;
     let seconds = start.elapsed().as_secs_f64();
     Ok(RewardSummary {
         episodes: n,
@@ -260,6 +292,41 @@ pub fn reward_dataset(
         frames_per_s: frames as f64 / seconds,
         computed: true,
     })
+}
+
+/// `meta/reinbot_reward.json`, written to a temporary name and renamed into place.
+fn write_reward_meta(root: &Path, bytes: &[u8]) -> Result<(), RewardError> {
+    let path = root.join("meta").join(CONFIG_FILE);
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, bytes).map_err(|e| DataError::Io {
+        path: tmp.display().to_string(),
+        source: e,
+    })?;
+    std::fs::rename(&tmp, &path).map_err(|e| DataError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    Ok(())
+}
+
+/// After `reinbot dataset merge` of reward shards: when every input's rewards come from the
+/// same config and the same whole-dataset normalisation (the parts of one dataset: their
+/// `meta/reinbot_reward.json` files are identical), the merged dataset records them as its
+/// own, as the unsharded pass would; otherwise it records none (a study then recomputes
+/// them). Returns whether it did.
+pub fn merge_reward_meta(inputs: &[std::path::PathBuf], out: &Path) -> Result<bool, RewardError> {
+    let read = |p: &std::path::PathBuf| std::fs::read(p.join("meta").join(CONFIG_FILE)).ok();
+    let Some(first) = inputs.first().and_then(read) else {
+        return Ok(false);
+    };
+    let shards_of_one = inputs.iter().all(|p| read(p).as_ref() == Some(&first))
+        && serde_json::from_slice::<serde_json::Value>(&first)
+            .is_ok_and(|v| v.get("state_normalisation").is_some());
+    if !shards_of_one {
+        return Ok(false);
+    }
+    write_reward_meta(out, &first)?;
+    Ok(true)
 }
 
 /// Mean, std, min and max of g_0 (the whole-episode return) for a group of episodes.

@@ -90,7 +90,7 @@ pub fn bench_latency(
         let t = Instant::now();
         let refs: Vec<&Image> = images.iter().collect();
         policy
-            .observe(&[0], &[refs], &[&[0.1f32; 12]])
+            .observe(&[0], &[refs], &[&[0.1f32; 12]], &[])
             .map_err(|e| ServeError::Io(e.to_string()))?;
         let _ = policy
             .plan(&[0])

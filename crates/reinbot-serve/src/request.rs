@@ -15,6 +15,8 @@ pub struct Observation {
     /// One frame per model camera, in model camera order.
     pub images: Vec<Image>,
     pub state: Vec<f32>,
+    /// The scene state (empty when the model has no scene-state token).
+    pub scene: Vec<f32>,
     pub prompt: String,
     /// The client asked for a new episode.
     pub reset: bool,
@@ -48,6 +50,28 @@ pub fn decode_request(
     if state.values.iter().any(|v| !v.is_finite()) {
         return Err(format!("`{}` holds a non-finite value", keys.state));
     }
+    let scene = match model.embodiment.scene_dim {
+        None => Vec::new(),
+        Some(d) => {
+            let key = &keys.scene;
+            let a = decode_array(
+                field(&obs, key).ok_or_else(|| {
+                    format!("missing key `{key}` (the model reads a scene state of {d} values)")
+                })?,
+                key,
+            )?;
+            if a.values.len() != d {
+                return Err(format!(
+                    "`{key}` has {} values; the model reads {d}",
+                    a.values.len()
+                ));
+            }
+            if a.values.iter().any(|v| !v.is_finite()) {
+                return Err(format!("`{key}` holds a non-finite value"));
+            }
+            a.values
+        }
+    };
     let prompt = match field(&obs, &keys.prompt) {
         Some(Value::String(s)) => s.as_str().unwrap_or("").to_string(),
         Some(_) => return Err(format!("`{}` must be a string", keys.prompt)),
@@ -56,6 +80,7 @@ pub fn decode_request(
     Ok(Observation {
         images,
         state: state.values,
+        scene,
         prompt,
         reset: matches!(field(&obs, "reset"), Some(Value::Boolean(true))),
     })
@@ -91,4 +116,53 @@ fn decode_image(v: &Value, key: &str, [h, w]: [usize; 2]) -> Result<Image, Strin
         height: h as u32,
         data,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::default_keys;
+    use crate::numpy::{encode_f32, pack};
+
+    fn request(scene: Option<&[f32]>) -> Vec<u8> {
+        let mut map = vec![
+            ("observation/state".into(), encode_f32(&[0.0; 15], &[15])),
+            ("prompt".into(), Value::from("open the drawer")),
+        ];
+        if let Some(s) = scene {
+            map.push((
+                "observation/environment_state".into(),
+                encode_f32(s, &[s.len()]),
+            ));
+        }
+        pack(&Value::Map(map))
+    }
+
+    #[test]
+    fn the_scene_state_is_read_and_checked_only_for_a_model_that_has_the_token() {
+        let mut model = ModelConfig::for_preset(reinbot_core::Preset::Tiny);
+        model.cameras.clear();
+        model.image_decoder = None;
+        let keys = default_keys(&model);
+        // Without the token the field is ignored, present or not.
+        let obs = decode_request(&request(Some(&[1.0; 3])), &keys, &model).unwrap();
+        assert!(obs.scene.is_empty());
+        model.embodiment.scene_dim = Some(24);
+        let obs = decode_request(&request(Some(&[0.5; 24])), &keys, &model).unwrap();
+        assert_eq!(obs.scene, vec![0.5; 24]);
+        let missing = decode_request(&request(None), &keys, &model).unwrap_err();
+        assert!(
+            missing.contains("observation/environment_state"),
+            "{missing}"
+        );
+        let short = decode_request(&request(Some(&[0.5; 23])), &keys, &model).unwrap_err();
+        assert!(
+            short.contains("23 values") && short.contains("24"),
+            "{short}"
+        );
+        let mut bad = [0.5f32; 24];
+        bad[3] = f32::NAN;
+        let nan = decode_request(&request(Some(&bad)), &keys, &model).unwrap_err();
+        assert!(nan.contains("non-finite"), "{nan}");
+    }
 }

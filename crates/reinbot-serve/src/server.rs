@@ -33,6 +33,8 @@ pub struct KeyMap {
     pub cameras: Vec<String>,
     pub state: String,
     pub prompt: String,
+    /// The scene state's key, read only when the model has a scene-state token.
+    pub scene: String,
 }
 
 #[derive(Debug, Clone)]
@@ -68,6 +70,7 @@ pub fn default_keys(model: &reinbot_model::ModelConfig) -> KeyMap {
             .collect(),
         state: "observation/state".into(),
         prompt: "prompt".into(),
+        scene: "observation/environment_state".into(),
     }
 }
 
@@ -113,7 +116,7 @@ impl Server {
             )));
         }
         let m = net.config();
-        let metadata = Value::Map(vec![
+        let mut metadata = vec![
             ("policy".into(), "reinbot".into()),
             ("variant".into(), processor.variant.name().into()),
             ("preset".into(), m.preset.name().into()),
@@ -141,7 +144,12 @@ impl Server {
             ),
             ("state_key".into(), keys.state.as_str().into()),
             ("prompt_key".into(), keys.prompt.as_str().into()),
-        ]);
+        ];
+        if let Some(d) = m.embodiment.scene_dim {
+            metadata.push(("scene_key".into(), keys.scene.as_str().into()));
+            metadata.push(("scene_dim".into(), (d as u64).into()));
+        }
+        let metadata = Value::Map(metadata);
         let listener =
             TcpListener::bind(addr).map_err(|e| ServeError::Io(format!("bind {addr}: {e}")))?;
         Ok(Self {
@@ -296,7 +304,7 @@ fn respond(
     }
     let refs: Vec<&Image> = obs.images.iter().collect();
     policy
-        .observe(&[0], &[refs], &[&obs.state])
+        .observe(&[0], &[refs], &[&obs.state], &[&obs.scene])
         .map_err(|e| e.to_string())?;
     let chunk = policy.plan(&[0]).map_err(|e| e.to_string())?.remove(0);
     let dim = shared.processor.action_dim;

@@ -92,6 +92,9 @@ pub struct StudyConfig {
     pub tasks: Vec<String>,
     /// Cameras the networks use (model camera keys, or `none`; empty: all the dataset has).
     pub cameras: Vec<String>,
+    /// Whether the networks read the scene-state token (`train --scene-state`).
+    #[serde(default)]
+    pub scene_state: bool,
     /// Recollect the dataset and retrain every row.
     pub force: bool,
     /// Progress bars on the terminal.
@@ -124,6 +127,7 @@ impl Default for StudyConfig {
             execution: ChunkExecution::Ensemble,
             tasks: Vec::new(),
             cameras: vec!["none".into()],
+            scene_state: false,
             force: false,
             progress: false,
             gifs: 2,
@@ -285,12 +289,17 @@ fn reward_name(rewards: &reinbot_reward::reward::RewardConfig) -> String {
 
 pub(crate) fn settings(cfg: &StudyConfig) -> String {
     format!(
-        "preset `{}`, cameras {}, recipe `{}`, rewards `{}`, pre-training {} + fine-tuning {} steps at batch {}, {} chains of {} in scene {}, EP_LEN {}, execution `{}`",
+        "preset `{}`, cameras {}{}, recipe `{}`, rewards `{}`, pre-training {} + fine-tuning {} steps at batch {}, {} chains of {} in scene {}, EP_LEN {}, execution `{}`",
         cfg.preset,
         if cfg.cameras.is_empty() {
             "all".to_string()
         } else {
             cfg.cameras.join(", ")
+        },
+        if cfg.scene_state {
+            " + scene-state token"
+        } else {
+            ""
         },
         cfg.recipe,
         reward_name(&cfg.rewards),

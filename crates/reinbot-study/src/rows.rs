@@ -18,6 +18,10 @@ pub struct Row {
     pub outcome_weight: Option<f64>,
     /// λ, the RTG loss's weight (the preset's, 1e-3, when `None`).
     pub rtg_weight: Option<f64>,
+    /// β of the advantage-weighted action loss (off, the paper's, when `None`), and what its
+    /// advantage measures (the outcome one makes the head predict the outcome).
+    pub advantage_beta: Option<f64>,
+    pub advantage_signal: reinbot_core::AdvantageSignal,
     /// What conditions the action decoder (the paper's `hidden` by default).
     pub conditioning: RtgConditioning,
     /// Whether the action decoder reads ĝ_hidden (the paper's, by default).
@@ -41,6 +45,8 @@ impl Row {
             expectile: None,
             outcome_weight: None,
             rtg_weight: None,
+            advantage_beta: None,
+            advantage_signal: Default::default(),
             conditioning: RtgConditioning::Hidden,
             hidden_to_actions: true,
             detach_backbone: false,
@@ -64,6 +70,14 @@ pub fn demo_rows() -> Vec<Row> {
 /// The paper's Table 1.
 pub fn table1_rows() -> Vec<Row> {
     use RewardMode::*;
+    // The decoder reads the episode's outcome (success when acting), not ĝ_hidden, and no
+    // outcome loss shapes the backbone.
+    let success_only = |name: &str| Row {
+        conditioning: RtgConditioning::Success,
+        hidden_to_actions: false,
+        outcome_weight: Some(0.0),
+        ..Row::new(name, Variant::Reinbot, DenseFull)
+    };
     vec![
         Row {
             annotated_only: true,
@@ -146,15 +160,45 @@ pub fn table1_rows() -> Vec<Row> {
                 DenseFull,
             )
         },
+        success_only("ReinboT (dense, full, success, no hidden, no outcome loss)"),
+        // The paper's network and test-time pass; the action loss weighted by how much each
+        // step's return beats what the RTG head expects from its observation.
         Row {
-            conditioning: RtgConditioning::Success,
-            hidden_to_actions: false,
-            outcome_weight: Some(0.0),
+            advantage_beta: Some(1.0),
             ..Row::new(
-                "ReinboT (dense, full, success, no hidden, no outcome loss)",
+                "ReinboT (dense, full, advantage-weighted)",
                 Variant::Reinbot,
                 DenseFull,
             )
+        },
+        // The same from the episode's outcome, which does not shrink along the episode as a
+        // return-to-go does (so late steps are not weighted by a smaller spread).
+        Row {
+            advantage_beta: Some(3.0),
+            advantage_signal: reinbot_core::AdvantageSignal::Outcome,
+            ..Row::new(
+                "ReinboT (dense, full, outcome-weighted)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
+        Row {
+            advantage_beta: Some(1.0),
+            ..Row::new(
+                "ReinboT (sparse, advantage-weighted)",
+                Variant::Reinbot,
+                Sparse,
+            )
+        },
+        // Conditioning alone: no return-prediction loss shapes the backbone either.
+        Row {
+            rtg_weight: Some(0.0),
+            ..success_only("ReinboT (dense, full, success, no hidden, λ = 0)")
+        },
+        // The same, with the RTG head trained on the backbone's [RTG] output without shaping it.
+        Row {
+            detach_backbone: true,
+            ..success_only("ReinboT (dense, full, success, no hidden, detached)")
         },
     ]
 }
@@ -283,7 +327,11 @@ mod tests {
                 "ReinboT (dense, full, outcome)",
                 "ReinboT (dense, full, success)",
                 "ReinboT (dense, full, success, no hidden)",
-                "ReinboT (dense, full, success, no hidden, no outcome loss)"
+                "ReinboT (dense, full, success, no hidden, no outcome loss)",
+                "ReinboT (dense, full, advantage-weighted)",
+                "ReinboT (dense, full, outcome-weighted)",
+                "ReinboT (dense, full, success, no hidden, λ = 0)",
+                "ReinboT (dense, full, success, no hidden, detached)"
             ]
         );
         let table2: Vec<String> = table2_rows().into_iter().map(|r| r.name).collect();

@@ -30,6 +30,10 @@ fn stage_config(
     if let Some(w) = row.outcome_weight {
         t.model.loss.outcome = w;
     }
+    if let Some(beta) = row.advantage_beta {
+        t.model.loss.advantage_beta = beta;
+        t.model.loss.advantage_signal = row.advantage_signal;
+    }
     if let Some(l) = row.rtg_weight {
         t.model.loss.rtg = l;
     }
@@ -37,6 +41,8 @@ fn stage_config(
         r.conditioning = row.conditioning;
         r.hidden_to_actions = row.hidden_to_actions;
         r.detach_backbone = row.detach_backbone;
+        r.predict_outcome = row.advantage_beta.is_some()
+            && row.advantage_signal == reinbot_core::AdvantageSignal::Outcome;
     }
     t.data.sources = row.sources.clone();
     t.stage = stage;
@@ -47,9 +53,13 @@ fn stage_config(
     t.checkpoint_every = steps.max(1);
     t.val_every = (steps / 4).max(1);
     t.val_windows = 64;
-    t.adapt_to_dataset(&LeRobotDataset::open(data)?);
+    let ds = LeRobotDataset::open(data)?;
+    t.adapt_to_dataset(&ds);
     if !cfg.cameras.is_empty() {
         t.use_cameras(&cfg.cameras)?;
+    }
+    if cfg.scene_state {
+        t.use_scene_state(&ds)?;
     }
     Ok(t)
 }

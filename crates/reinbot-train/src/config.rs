@@ -162,6 +162,30 @@ impl TrainConfig {
         Ok(())
     }
 
+    /// Gives the network the scene-state token (CALVIN's `scene_obs`: the articulated joints'
+    /// and the blocks' states), as wide as the dataset's `observation.environment_state`.
+    pub fn use_scene_state(
+        &mut self,
+        ds: &reinbot_data::lerobot::LeRobotDataset,
+    ) -> Result<(), TrainError> {
+        let key = reinbot_core::columns::ENV_STATE;
+        let dim = ds
+            .features()
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, f)| f.shape.iter().product::<usize>())
+            .filter(|d| *d > 0)
+            .ok_or_else(|| TrainError::Config {
+                path: "model.embodiment.scene_dim".into(),
+                message: format!(
+                    "{}: the dataset has no `{key}` feature for a scene-state token",
+                    ds.root().display()
+                ),
+            })?;
+        self.model.embodiment.scene_dim = Some(dim);
+        Ok(())
+    }
+
     /// Drops the cameras `keep` refuses (with their augmentation pads); without cameras the
     /// network has no image decoder and there are no features to cache.
     fn retain_cameras(&mut self, keep: impl Fn(&reinbot_model::config::CameraConfig) -> bool) {

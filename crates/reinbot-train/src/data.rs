@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use reinbot_core::processor::{Processor, image_chw};
-use reinbot_data::episode::{ACTION, STATE};
+use reinbot_data::episode::{ACTION, ENV_STATE, STATE};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::window::{Window, WindowLoader, WindowSpec};
 use reinbot_model::loss::Targets;
@@ -40,6 +40,8 @@ struct Sample {
     instruction: String,
     state_arm: Vec<f32>,
     gripper_open: Vec<i64>,
+    /// `[t, scene_dim]` normalised scene state (empty without a scene token).
+    scene: Vec<f32>,
     valid: Vec<f32>,
     /// Per camera `[t, 3, h, w]`, or empty when features come from the cache.
     images: Vec<Vec<f32>>,
@@ -168,6 +170,35 @@ impl TrainData {
         Ok((r, g))
     }
 
+    /// The window's scene-state rows, normalised (zeros at padding); empty without a scene
+    /// token.
+    fn scene_history(&self, w: &Window, valid: &[bool]) -> Result<Vec<f32>, TrainError> {
+        let d = self.processor.scene_len();
+        if d == 0 {
+            return Ok(Vec::new());
+        }
+        let (rows, _) = w.column(ENV_STATE).ok_or_else(|| {
+            TrainError::Data(format!("episode {} has no `{ENV_STATE}`", w.episode_index))
+        })?;
+        let t = w.spec.history;
+        if rows.len() != t * d {
+            return Err(TrainError::Data(format!(
+                "episode {}: `{ENV_STATE}` has {} values per frame, the model's scene token {d}",
+                w.episode_index,
+                rows.len() / t.max(1)
+            )));
+        }
+        let mut out = Vec::with_capacity(t * d);
+        for (i, ok) in valid.iter().enumerate() {
+            if *ok {
+                out.extend(self.processor.scene(&rows[i * d..(i + 1) * d]));
+            } else {
+                out.extend(std::iter::repeat_n(0.0, d));
+            }
+        }
+        Ok(out)
+    }
+
     fn sample(
         &self,
         window: usize,
@@ -194,6 +225,7 @@ impl TrainData {
             });
             gripper_open.push(if valid[i] { open } else { 0 });
         }
+        let scene = self.scene_history(&w, &valid)?;
         let (actions, present) = w.chunks(ACTION).ok_or_else(|| {
             TrainError::Data(format!("episode {} has no `{ACTION}`", w.episode_index))
         })?;
@@ -274,6 +306,7 @@ impl TrainData {
             instruction: w.episode.instruction.clone(),
             state_arm,
             gripper_open,
+            scene,
             valid: valid.iter().map(|v| *v as i32 as f32).collect(),
             images,
             frames: w
@@ -428,7 +461,10 @@ impl TrainData {
                     TensorData::new(gripper_open, [b, t]),
                     device,
                 ),
-                scene: None,
+                scene: m
+                    .embodiment
+                    .scene_dim
+                    .map(|d| f3(cat(&|s| &s.scene), [b, t, d])),
                 frames,
                 targets: Targets {
                     valid: f2(valid, [b, t]),

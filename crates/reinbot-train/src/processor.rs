@@ -2,7 +2,7 @@
 //! statistics and saves in every checkpoint.
 
 use reinbot_core::RtgScale;
-use reinbot_core::columns::{ACTION, STATE};
+use reinbot_core::columns::{ACTION, ENV_STATE, STATE};
 pub use reinbot_core::processor::{Processor, image_chw};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_model::ModelConfig;
@@ -89,7 +89,29 @@ pub fn processor_from_dataset(
             )));
         }
     }
+    let (scene_mean, scene_std) = match model.embodiment.scene_dim {
+        None => (Vec::new(), Vec::new()),
+        Some(d) => {
+            let e = ds.stats(ENV_STATE).ok_or_else(|| missing(ENV_STATE))?;
+            if e.mean.len() != d || e.std.len() != d {
+                return Err(TrainError::Config {
+                    path: "model.embodiment.scene_dim".into(),
+                    message: format!(
+                        "{d} but the dataset's `{ENV_STATE}` has {} values",
+                        e.mean.len()
+                    ),
+                });
+            }
+            let all: Vec<usize> = (0..d).collect();
+            (
+                stat(&e.mean, &all, "mean", ENV_STATE)?,
+                floor(stat(&e.std, &all, "std", ENV_STATE)?),
+            )
+        }
+    };
     Ok(Processor {
+        scene_mean,
+        scene_std,
         state_mean: stat(&s.mean, &cfg.data.state_arm, "mean", STATE)?,
         state_std: floor(stat(&s.std, &cfg.data.state_arm, "std", STATE)?),
         action_mean: stat(&a.mean, &action_arm, "mean", ACTION)?,

@@ -229,3 +229,62 @@ fn a_policy_without_cameras_trains_from_proprio_and_language() {
         reinbot_model::checkpoint::load(&model_dir(&s.run_dir).unwrap(), &Device::flex()).unwrap();
     assert!(net.config().cameras.is_empty());
 }
+
+#[test]
+fn a_scene_state_token_is_trained_normalised_and_read_when_acting() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = config(&tmp.path().join("scene"), 40);
+    cfg.optim.batch = 8;
+    cfg.use_cameras(&["none".to_string()]).unwrap();
+    let ds = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset).unwrap();
+    cfg.use_scene_state(&ds).unwrap();
+    assert_eq!(cfg.model.embodiment.scene_dim, Some(24));
+    let s = train(&cfg, &TrainOptions::default()).unwrap();
+    assert!(s.losses.iter().all(|l| l.is_finite()));
+
+    let dir = model_dir(&s.run_dir).unwrap();
+    let mut policy =
+        reinbot_model::NetworkPolicy::load(&dir, 2, reinbot_core::ChunkExecution::First).unwrap();
+    // Normalised by the dataset's statistics, not left raw.
+    let stats = ds.stats(reinbot_core::columns::ENV_STATE).unwrap();
+    assert_eq!(policy.processor.scene_len(), 24);
+    assert!((policy.processor.scene_mean[1] - stats.mean[1] as f32).abs() < 1e-5);
+
+    // Two slots, the same robot state and instruction, different scenes (drawer shut / open,
+    // LED off / on): the token must reach the actions.
+    let state = [0.1f32; 15];
+    let shut = [0.0f32; 24];
+    let mut open = [0.0f32; 24];
+    open[1] = 0.2;
+    open[5] = 1.0;
+    for slot in 0..2 {
+        policy.reset_slot(slot, "open the drawer");
+    }
+    policy
+        .observe(
+            &[0, 1],
+            &[vec![], vec![]],
+            &[&state, &state],
+            &[&shut, &open],
+        )
+        .unwrap();
+    let chunks = policy.plan(&[0, 1]).unwrap();
+    let gap: f32 = chunks[0][0]
+        .iter()
+        .zip(&chunks[1][0])
+        .map(|(a, b)| (a - b).abs())
+        .sum();
+    assert!(
+        gap > 1e-4,
+        "the scene state does not change the action: {chunks:?}"
+    );
+
+    // Acting without the scene state is refused with what is missing.
+    policy.reset_slot(0, "open the drawer");
+    let err = policy
+        .observe(&[0], &[vec![]], &[&state], &[])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("scene state of 24 values"), "{err}");
+}

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use reinbot_core::SceneName;
-use reinbot_data::collect::{Recipe, collect};
+use reinbot_data::collect::Recipe;
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::summary::summarise;
 
@@ -49,6 +49,11 @@ pub struct CollectArgs {
     /// Override the recipe's seed.
     #[arg(long)]
     seed: Option<u64>,
+    /// Collect part I of N of the recipe's jobs (from 0; e.g. a Slurm array task); each job
+    /// keeps its unsharded seed, so `reinbot dataset merge` of the parts in order gives the
+    /// unsharded dataset.
+    #[arg(long, value_name = "I/N", conflicts_with = "policy")]
+    shard: Option<reinbot_core::Shard>,
     /// Replace an existing dataset at --out.
     #[arg(long)]
     force: bool,
@@ -162,8 +167,9 @@ pub fn run_collect(args: CollectArgs) -> Result<()> {
         recipe.seed = s;
     }
     let bar = count_bar("collect", "jobs");
-    let summary = collect(
+    let summary = reinbot_data::collect::collect_shard(
         &recipe,
+        args.shard.unwrap_or_default(),
         &args.out,
         args.workers,
         args.force,
@@ -257,13 +263,19 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
             })
             .with_context(|| format!("merging into {}", out.display()))?;
             bar.finish_and_clear();
+            let rewarded = reinbot_reward::dataset::merge_reward_meta(&inputs, &out)?;
             println!(
-                "wrote {}: {} episodes, {} frames, {} tasks from {} datasets",
+                "wrote {}: {} episodes, {} frames, {} tasks from {} datasets{}",
                 out.display(),
                 s.episodes,
                 s.frames,
                 s.tasks,
-                inputs.len()
+                inputs.len(),
+                if rewarded {
+                    " (reward shards of one dataset: the rewards are kept as computed)"
+                } else {
+                    ""
+                }
             );
         }
         DatasetCommand::Info { dir, json } => {

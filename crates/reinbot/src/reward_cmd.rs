@@ -27,6 +27,14 @@ pub struct RewardArgs {
     /// Worker threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     workers: usize,
+    /// Reward part I of N of the episodes (from 0; e.g. a Slurm array task) into a new dataset
+    /// at --shard-out, with the whole dataset's normalisation; `reinbot dataset merge` of the
+    /// parts in order gives what the unsharded pass writes, rewards included.
+    #[arg(long, value_name = "I/N", requires = "shard_out")]
+    shard: Option<reinbot_core::Shard>,
+    /// Where --shard writes its part (--force replaces an existing one).
+    #[arg(long, value_name = "DIR", requires = "shard")]
+    shard_out: Option<PathBuf>,
     /// Print return statistics per data source and task.
     #[arg(long)]
     summary: bool,
@@ -147,11 +155,38 @@ pub fn run(args: RewardArgs) -> Result<()> {
                     .expect("static template")
                     .progress_chars("=> "),
             );
-            let s = reward_dataset(&dir, &cfg, args.force, args.workers, &|done, total| {
+            let tick = |done: usize, total: usize| {
                 bar.set_length(total as u64);
                 bar.set_position(done as u64);
-            })
-            .with_context(|| format!("computing rewards for {}", dir.display()))?;
+            };
+            let s = match (args.shard, &args.shard_out) {
+                (Some(shard), Some(out)) => {
+                    let s = reinbot_reward::dataset::reward_shard(
+                        &dir,
+                        &cfg,
+                        shard,
+                        out,
+                        args.force,
+                        args.workers,
+                        &tick,
+                    )
+                    .with_context(|| {
+                        format!("computing rewards for shard {shard} of {}", dir.display())
+                    })?;
+                    bar.finish_and_clear();
+                    eprintln!(
+                        "{}: shard {shard}, rewards for {} episodes, {} frames in {:.1} s → {}",
+                        dir.display(),
+                        s.episodes,
+                        s.frames,
+                        s.seconds,
+                        out.display()
+                    );
+                    return Ok(());
+                }
+                _ => reward_dataset(&dir, &cfg, args.force, args.workers, &tick)
+                    .with_context(|| format!("computing rewards for {}", dir.display()))?,
+            };
             bar.finish_and_clear();
             if !args.json || !args.summary {
                 if s.computed {

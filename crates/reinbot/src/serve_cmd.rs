@@ -24,6 +24,9 @@ pub struct ServeArgs {
     state_key: String,
     #[arg(long, default_value = "prompt")]
     prompt_key: String,
+    /// Request key of the scene state (read only by a model trained with `--scene-state`).
+    #[arg(long, default_value = "observation/environment_state")]
+    scene_key: String,
     /// Largest accepted message (MB).
     #[arg(long, default_value_t = 16)]
     max_message_mb: usize,
@@ -53,18 +56,20 @@ pub fn run(args: ServeArgs) -> Result<()> {
     }
     keys.state = args.state_key.clone();
     keys.prompt = args.prompt_key.clone();
+    keys.scene = args.scene_key.clone();
     cfg.keys = Some(keys.clone());
     let server = Server::bind(&addr, &args.checkpoint, cfg)?;
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
     ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))?;
     eprintln!(
-        "serving {} on ws://{} (images {:?}, state `{}`, prompt `{}`); GET /healthz; Ctrl-C stops",
+        "serving {} on ws://{} (images {:?}, state `{}`, prompt `{}`, scene `{}` if the model reads it); GET /healthz; Ctrl-C stops",
         args.checkpoint.display(),
         server.local_addr(),
         keys.cameras,
         keys.state,
-        keys.prompt
+        keys.prompt,
+        keys.scene
     );
     server.run(stop)?;
     eprintln!("stopped");

@@ -71,6 +71,10 @@ pub struct StudyArgs {
     /// `observation.images.static,observation.images.gripper` (CPU hours per row).
     #[arg(long, value_delimiter = ',', default_value = "none")]
     pub cameras: Vec<String>,
+    /// The networks also read the scene-state token (the dataset's
+    /// `observation.environment_state`; `train --scene-state`).
+    #[arg(long)]
+    pub scene_state: bool,
     /// How the dataset is rewarded (`ranked`: physical-unit smoothness and a completion term
     /// that ranks behaviour; `paper`: the paper's weights).
     #[arg(long, value_enum, default_value_t = RewardPreset::Ranked)]
@@ -98,6 +102,7 @@ impl StudyArgs {
             execution: self.execution,
             tasks: self.tasks.clone(),
             cameras: self.cameras.clone(),
+            scene_state: self.scene_state,
             force: self.force,
             progress: true,
             gifs: 2,

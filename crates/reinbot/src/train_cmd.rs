@@ -44,6 +44,14 @@ pub struct TrainArgs {
     /// λ, the weight of the RTG loss (L_RTG is on the raw return scale whatever --rtg-scale).
     #[arg(long)]
     rtg_weight: Option<f64>,
+    /// Weight each step's action loss by exp(β·advantage), the advantage being the true minus
+    /// the RTG head's predicted return-to-go, standardised per batch (ours; 0: the paper's).
+    #[arg(long, value_name = "BETA")]
+    advantage_beta: Option<f64>,
+    /// What that advantage measures: `return` (the RTG vector) or `outcome` (the episode's
+    /// success; the RTG head then also predicts it).
+    #[arg(long, value_enum, requires = "advantage_beta")]
+    advantage_signal: Option<reinbot_core::AdvantageSignal>,
     /// What the RTG head's targets are divided by [default: raw, the paper's scale].
     #[arg(long, value_enum)]
     rtg_scale: Option<RtgScale>,
@@ -89,6 +97,11 @@ pub struct TrainArgs {
     /// policy without vision) [default: every camera the dataset has].
     #[arg(long, value_delimiter = ',')]
     cameras: Vec<String>,
+    /// Give the network the scene-state token: the dataset's `observation.environment_state`
+    /// (the simulator's `scene_obs`: the drawer's, door's, button's, switch's, LED's and bulb's
+    /// states and the blocks' poses), as the robot's state is given.
+    #[arg(long)]
+    scene_state: bool,
     /// Continue the run in --out from its latest checkpoint.
     #[arg(long)]
     resume: bool,
@@ -149,6 +162,15 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     if let Some(l) = args.rtg_weight {
         cfg.model.loss.rtg = l;
     }
+    if let Some(beta) = args.advantage_beta {
+        cfg.model.loss.advantage_beta = beta;
+    }
+    if let Some(signal) = args.advantage_signal {
+        cfg.model.loss.advantage_signal = signal;
+        if let Some(r) = cfg.model.rtg.as_mut() {
+            r.predict_outcome |= signal == reinbot_core::AdvantageSignal::Outcome;
+        }
+    }
     if let Some(s) = args.rtg_scale {
         cfg.data.rtg_scale = s;
     }
@@ -201,6 +223,11 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     }
     if !args.cameras.is_empty() {
         cfg.use_cameras(&args.cameras)?;
+    }
+    if args.scene_state {
+        cfg.use_scene_state(&reinbot_data::lerobot::LeRobotDataset::open(
+            &cfg.data.dataset,
+        )?)?;
     }
     Ok(cfg)
 }

@@ -65,3 +65,114 @@ fn info_on_a_directory_that_is_not_a_dataset_names_the_missing_file() {
         "{err}"
     );
 }
+
+/// Every file under `a` and `b`, relative path → bytes.
+fn tree(root: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(root).unwrap().display().to_string();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn shards_of_collect_and_reward_merge_into_the_unsharded_dataset_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).display().to_string();
+    let ok = |o: std::process::Output| {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    ok(reinbot(&[
+        "collect",
+        "--recipe",
+        "tiny",
+        "--out",
+        &p("whole"),
+    ]));
+    for i in 0..2 {
+        let shard = format!("{i}/2");
+        ok(reinbot(&[
+            "collect",
+            "--recipe",
+            "tiny",
+            "--shard",
+            &shard,
+            "--out",
+            &p(&format!("c{i}")),
+        ]));
+    }
+    ok(reinbot(&[
+        "dataset",
+        "merge",
+        &p("c0"),
+        &p("c1"),
+        "--out",
+        &p("collected"),
+    ]));
+    let whole = tree(dir.path().join("whole").as_path());
+    assert!(
+        whole.keys().any(|k| k.starts_with("data/")),
+        "{:?}",
+        whole.keys()
+    );
+    assert_eq!(whole, tree(dir.path().join("collected").as_path()));
+
+    // Rewards: three parts of one dataset, merged, against the pass over all of it.
+    for i in 0..3 {
+        let shard = format!("{i}/3");
+        ok(reinbot(&[
+            "reward",
+            &p("collected"),
+            "--shard",
+            &shard,
+            "--shard-out",
+            &p(&format!("r{i}")),
+        ]));
+    }
+    ok(reinbot(&[
+        "dataset",
+        "merge",
+        &p("r0"),
+        &p("r1"),
+        &p("r2"),
+        "--out",
+        &p("rewarded"),
+    ]));
+    ok(reinbot(&["reward", &p("whole")]));
+    let rewarded = tree(dir.path().join("rewarded").as_path());
+    assert!(rewarded.contains_key("meta/reinbot_reward.json"));
+    assert_eq!(tree(dir.path().join("whole").as_path()), rewarded);
+
+    // Parts of different datasets do not pass for a rewarded whole.
+    ok(reinbot(&["reward", &p("c0")]));
+    ok(reinbot(&[
+        "dataset",
+        "merge",
+        &p("c0"),
+        &p("r1"),
+        "--out",
+        &p("mixed"),
+    ]));
+    assert!(!dir.path().join("mixed/meta/reinbot_reward.json").exists());
+    // A shard beyond the jobs names the problem.
+    let o = reinbot(&[
+        "collect",
+        "--recipe",
+        "tiny",
+        "--shard",
+        "0/500",
+        "--out",
+        &p("x"),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("use fewer shards"));
+}

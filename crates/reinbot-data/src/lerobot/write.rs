@@ -50,6 +50,25 @@ impl Default for WriterOptions {
     }
 }
 
+impl WriterOptions {
+    /// Options that keep `ds`'s frame rate, robot type and feature names (a pass that rewrites
+    /// a dataset, or merges or splits it).
+    pub fn like(ds: &super::LeRobotDataset, overwrite: bool) -> Self {
+        Self {
+            fps: ds.fps(),
+            robot_type: ds.info().robot_type.clone().unwrap_or_default(),
+            overwrite,
+            feature_names: ds
+                .features()
+                .iter()
+                .filter(|(_, f)| !f.names.is_null())
+                .map(|(k, f)| (k.clone(), f.names.clone()))
+                .collect(),
+            ..Default::default()
+        }
+    }
+}
+
 /// What was written.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WriteSummary {
