@@ -392,7 +392,11 @@ mod tests {
         let outcome = Tensor::<3>::from_floats([[[1.0], [0.0], [1.0], [1.0]]], &device);
         let valid = Tensor::<2>::from_floats([[1.0, 1.0, 1.0, 0.0]], &device);
         let w = vals(outcome_advantage_weights(predicted, outcome, &valid, 2.0).reshape([4]));
-        let raw = [(2.0f32 * 0.1).exp(), (2.0f32 * -0.9).exp(), (2.0f32 * 0.8).exp()];
+        let raw = [
+            (2.0f32 * 0.1).exp(),
+            (2.0f32 * -0.9).exp(),
+            (2.0f32 * 0.8).exp(),
+        ];
         let mean = raw.iter().sum::<f32>() / 3.0;
         close(&w, &[raw[0] / mean, raw[1] / mean, raw[2] / mean, 0.0]);
     }

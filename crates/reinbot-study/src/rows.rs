@@ -31,6 +31,8 @@ pub struct Row {
     /// Pre-training on these sources only (empty: all data). A diagnostic, not a method: it
     /// needs labels of quality that the methods do not get.
     pub sources: Vec<Source>,
+    /// Pre-training on the episodes whose task succeeded only (filtered behaviour cloning).
+    pub successful_only: bool,
 }
 
 impl Row {
@@ -51,6 +53,7 @@ impl Row {
             hidden_to_actions: true,
             detach_backbone: false,
             sources: Vec::new(),
+            successful_only: false,
         }
     }
 }
@@ -87,6 +90,10 @@ pub fn table1_rows() -> Vec<Row> {
         Row {
             sources: vec![Source::Expert, Source::Play],
             ..Row::new("GR-1 (oracle: expert + play data)", Variant::Gr1, DenseFull)
+        },
+        Row {
+            successful_only: true,
+            ..Row::new("GR-1 (successful episodes)", Variant::Gr1, DenseFull)
         },
         Row::new("RWR (sparse)", Variant::Rwr, Sparse),
         Row::new("RWR (sub-goal sparse)", Variant::Rwr, SubgoalSparse),
@@ -178,6 +185,19 @@ pub fn table1_rows() -> Vec<Row> {
             advantage_signal: reinbot_core::AdvantageSignal::Outcome,
             ..Row::new(
                 "ReinboT (dense, full, outcome-weighted)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
+        // The same weights from a head that shapes nothing: actions as GR-1's, the RTG and
+        // outcome head on the backbone's [RTG] output without sending gradient back.
+        Row {
+            advantage_beta: Some(3.0),
+            advantage_signal: reinbot_core::AdvantageSignal::Outcome,
+            hidden_to_actions: false,
+            detach_backbone: true,
+            ..Row::new(
+                "ReinboT (dense, full, outcome-weighted, no hidden, detached)",
                 Variant::Reinbot,
                 DenseFull,
             )
@@ -330,6 +350,7 @@ mod tests {
                 "ReinboT (dense, full, success, no hidden, no outcome loss)",
                 "ReinboT (dense, full, advantage-weighted)",
                 "ReinboT (dense, full, outcome-weighted)",
+                "ReinboT (dense, full, outcome-weighted, no hidden, detached)",
                 "ReinboT (dense, full, success, no hidden, λ = 0)",
                 "ReinboT (dense, full, success, no hidden, detached)"
             ]

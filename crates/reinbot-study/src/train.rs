@@ -45,6 +45,7 @@ fn stage_config(
             && row.advantage_signal == reinbot_core::AdvantageSignal::Outcome;
     }
     t.data.sources = row.sources.clone();
+    t.data.successful_only = row.successful_only;
     t.stage = stage;
     t.seed = cfg.seed;
     t.optim.batch = cfg.batch;

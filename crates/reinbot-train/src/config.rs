@@ -57,6 +57,10 @@ pub struct DataConfig {
     /// diagnosis: with `[expert, play]`, imitation learns from the good data only.
     #[serde(default)]
     pub sources: Vec<Source>,
+    /// Only the episodes whose task succeeded go in (filtered behaviour cloning: the success
+    /// flag is what the sparse return is made of, so every method could use it).
+    #[serde(default)]
+    pub successful_only: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -122,6 +126,7 @@ impl TrainConfig {
                 action_gripper: 4,
                 rtg_scale: RtgScale::default(),
                 sources: Vec::new(),
+                successful_only: false,
             },
             model,
             optim: OptimConfig {

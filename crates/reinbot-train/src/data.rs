@@ -88,7 +88,10 @@ impl TrainData {
                 let stage = cfg.stage == Stage::Pretrain
                     || ds.episodes()[i].tasks.iter().any(|t| !t.trim().is_empty());
                 let sources = &cfg.data.sources;
-                stage && (sources.is_empty() || sources.contains(&ds.episode_meta(i).source))
+                let meta = ds.episode_meta(i);
+                stage
+                    && (sources.is_empty() || sources.contains(&meta.source))
+                    && (!cfg.data.successful_only || meta.success)
             })
             .collect();
         let mut eps: Vec<usize> = (0..n).filter(|&i| keep[i]).collect();

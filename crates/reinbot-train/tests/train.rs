@@ -288,3 +288,29 @@ fn a_scene_state_token_is_trained_normalised_and_read_when_acting() {
         .to_string();
     assert!(err.contains("scene state of 24 values"), "{err}");
 }
+
+#[test]
+fn the_oracle_and_success_filters_keep_exactly_the_episodes_they_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = config(&tmp.path().join("filters"), 1);
+    let ds = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset).unwrap();
+    let count = |keep: &dyn Fn(&reinbot_data::EpisodeMeta) -> bool| {
+        (0..ds.num_episodes())
+            .filter(|&i| keep(&ds.episode_meta(i)))
+            .count()
+    };
+    let kept = |cfg: &TrainConfig| {
+        let d = reinbot_train::data::TrainData::open(cfg, &cfg.model).unwrap();
+        d.train_episodes + d.val_episodes
+    };
+    assert_eq!(kept(&cfg), ds.num_episodes());
+    let successes = count(&|m| m.success);
+    assert!(successes < ds.num_episodes(), "the tiny recipe has failures");
+    cfg.data.successful_only = true;
+    assert_eq!(kept(&cfg), successes);
+    cfg.data.sources = vec![reinbot_core::Source::Expert];
+    assert_eq!(
+        kept(&cfg),
+        count(&|m| m.success && m.source == reinbot_core::Source::Expert)
+    );
+}
