@@ -210,6 +210,15 @@ pub fn table1_rows() -> Vec<Row> {
                 Sparse,
             )
         },
+        // The paper's ReinboT on the filtered data of "GR-1 (successful episodes)".
+        Row {
+            successful_only: true,
+            ..Row::new(
+                "ReinboT (dense, full, successful episodes)",
+                Variant::Reinbot,
+                DenseFull,
+            )
+        },
         // Conditioning alone: no return-prediction loss shapes the backbone either.
         Row {
             rtg_weight: Some(0.0),
@@ -351,6 +360,7 @@ mod tests {
                 "ReinboT (dense, full, advantage-weighted)",
                 "ReinboT (dense, full, outcome-weighted)",
                 "ReinboT (dense, full, outcome-weighted, no hidden, detached)",
+                "ReinboT (dense, full, successful episodes)",
                 "ReinboT (dense, full, success, no hidden, λ = 0)",
                 "ReinboT (dense, full, success, no hidden, detached)"
             ]

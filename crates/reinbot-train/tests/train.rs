@@ -305,7 +305,10 @@ fn the_oracle_and_success_filters_keep_exactly_the_episodes_they_name() {
     };
     assert_eq!(kept(&cfg), ds.num_episodes());
     let successes = count(&|m| m.success);
-    assert!(successes < ds.num_episodes(), "the tiny recipe has failures");
+    assert!(
+        successes < ds.num_episodes(),
+        "the tiny recipe has failures"
+    );
     cfg.data.successful_only = true;
     assert_eq!(kept(&cfg), successes);
     cfg.data.sources = vec![reinbot_core::Source::Expert];
