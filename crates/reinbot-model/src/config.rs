@@ -280,6 +280,20 @@ impl ModelConfig {
         p
     }
 
+    /// Weights the action loss by exp(β·advantage) of `signal` (`loss.advantage_*`); an
+    /// outcome advantage makes the RTG head predict the outcome it needs.
+    pub fn weight_actions_by_advantage(
+        &mut self,
+        beta: f64,
+        signal: reinbot_core::AdvantageSignal,
+    ) {
+        self.loss.advantage_beta = beta;
+        self.loss.advantage_signal = signal;
+        if let Some(r) = self.rtg.as_mut() {
+            r.predict_outcome |= signal == reinbot_core::AdvantageSignal::Outcome;
+        }
+    }
+
     /// The GR-1 baseline of this config: no RTG branch.
     pub fn without_rtg(mut self) -> Self {
         self.rtg = None;

@@ -120,9 +120,7 @@ pub fn advantage_weights(
     let centred = advantage - mean.reshape([1, 1]).expand([b, t]);
     let var = masked_mean(centred.clone().powi_scalar(2), valid.clone());
     let scaled = centred / (var.sqrt() + 1e-6).reshape([1, 1]).expand([b, t]);
-    let w = (scaled * beta).clamp_max(MAX_ADVANTAGE_WEIGHT.ln()).exp() * valid.clone();
-    let norm = masked_mean(w.clone(), valid.clone()).clamp_min(1e-6);
-    (w / norm.reshape([1, 1]).expand([b, t])).detach()
+    exp_weights(scaled, valid, beta)
 }
 
 /// Per-step weights [b, t] (no gradient) from the episode's outcome o ∈ {0, 1} against the
@@ -136,6 +134,13 @@ pub fn outcome_advantage_weights(
 ) -> Tensor<2> {
     let [b, t, _] = outcome.dims();
     let advantage = (outcome - predicted.detach()).reshape([b, t]);
+    exp_weights(advantage, valid, beta)
+}
+
+/// exp(β·advantage) [b, t], clipped at [`MAX_ADVANTAGE_WEIGHT`], 0 at padding, scaled to mean 1
+/// over the valid steps, without gradient.
+fn exp_weights(advantage: Tensor<2>, valid: &Tensor<2>, beta: f64) -> Tensor<2> {
+    let [b, t] = advantage.dims();
     let w = (advantage * beta)
         .clamp_max(MAX_ADVANTAGE_WEIGHT.ln())
         .exp()

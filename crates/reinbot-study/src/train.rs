@@ -31,8 +31,8 @@ fn stage_config(
         t.model.loss.outcome = w;
     }
     if let Some(beta) = row.advantage_beta {
-        t.model.loss.advantage_beta = beta;
-        t.model.loss.advantage_signal = row.advantage_signal;
+        t.model
+            .weight_actions_by_advantage(beta, row.advantage_signal);
     }
     if let Some(l) = row.rtg_weight {
         t.model.loss.rtg = l;
@@ -41,8 +41,6 @@ fn stage_config(
         r.conditioning = row.conditioning;
         r.hidden_to_actions = row.hidden_to_actions;
         r.detach_backbone = row.detach_backbone;
-        r.predict_outcome = row.advantage_beta.is_some()
-            && row.advantage_signal == reinbot_core::AdvantageSignal::Outcome;
     }
     t.data.sources = row.sources.clone();
     t.data.successful_only = row.successful_only;

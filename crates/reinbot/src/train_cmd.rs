@@ -163,13 +163,10 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
         cfg.model.loss.rtg = l;
     }
     if let Some(beta) = args.advantage_beta {
-        cfg.model.loss.advantage_beta = beta;
-    }
-    if let Some(signal) = args.advantage_signal {
-        cfg.model.loss.advantage_signal = signal;
-        if let Some(r) = cfg.model.rtg.as_mut() {
-            r.predict_outcome |= signal == reinbot_core::AdvantageSignal::Outcome;
-        }
+        let signal = args
+            .advantage_signal
+            .unwrap_or(cfg.model.loss.advantage_signal);
+        cfg.model.weight_actions_by_advantage(beta, signal);
     }
     if let Some(s) = args.rtg_scale {
         cfg.data.rtg_scale = s;
