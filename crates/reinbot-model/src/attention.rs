@@ -4,6 +4,10 @@
 use burn::nn::{Dropout, DropoutConfig, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::softmax;
+use burn::tensor::module::attention;
+use burn::tensor::ops::AttentionModuleOptions;
+
+use crate::random::dropout;
 
 #[derive(Config, Debug)]
 pub struct AttentionConfig {
@@ -73,14 +77,23 @@ impl Attention {
         let q = split(self.query.forward(queries), nq);
         let k = split(self.key.forward(context.clone()), nk);
         let v = split(self.value.forward(context), nk);
-        let mut scores = q.matmul(k.swap_dims(2, 3)) / (d as f64).sqrt(); // [b, h, nq, nk]
-        if let Some(mask) = blocked {
+        let mask = blocked.map(|mask| {
             let mb = mask.dims()[0];
-            let mask = mask.reshape([mb, 1, nq, nk]).expand([b, h, nq, nk]);
-            scores = scores.mask_fill(mask, -1.0e9);
-        }
-        let weights = self.dropout.forward(softmax(scores, 3));
-        let mixed = weights.matmul(v).swap_dims(1, 2).reshape([b, nq, h * d]);
+            mask.reshape([mb, 1, nq, nk]).expand([b, h, nq, nk])
+        });
+        let mixed = if q.device().is_autodiff() {
+            // Scaling q (n·d entries) instead of the scores (n² entries) saves a pass each way.
+            let q = q * (1.0 / (d as f64).sqrt());
+            let mut scores = q.matmul(k.swap_dims(2, 3)); // [b, h, nq, nk]
+            if let Some(mask) = mask {
+                scores = scores.mask_fill(mask, -1.0e9);
+            }
+            dropout(&self.dropout, softmax(scores, 3)).matmul(v)
+        } else {
+            // No gradient and no dropout: the backend's fused attention.
+            attention(q, k, v, mask, None, AttentionModuleOptions::default())
+        };
+        let mixed = mixed.swap_dims(1, 2).reshape([b, nq, h * d]);
         self.out.forward(mixed)
     }
 }

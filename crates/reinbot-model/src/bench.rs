@@ -7,13 +7,14 @@
 
 use std::time::Instant;
 
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::AdamWConfig;
 use burn::prelude::*;
 use serde::Serialize;
 
 use crate::ModelError;
 use crate::batch::{FrameInput, synthetic_batch};
 use crate::config::ModelConfig;
+use crate::parallel::{loss_and_gradients, usable_shards};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelBench {
@@ -23,8 +24,18 @@ pub struct ModelBench {
     pub batch: usize,
     /// Frozen ViT: training read cached ViT features instead of images.
     pub train_on_cached_features: bool,
+    /// Data-parallel shards of the timed training step ([`crate::parallel`]).
+    pub shards: usize,
     pub train_step_ms: f64,
     pub train_samples_per_s: f64,
+    /// The same step on one shard (one thread driving Burn's kernels), timed in the same run.
+    pub train_step_ms_one_shard: f64,
+    /// `train_step_ms_one_shard / train_step_ms`.
+    pub shard_speedup: f64,
+    /// CPU time over wall time during the timed sharded steps: how many cores were busy.
+    pub train_cores_busy: f64,
+    /// The process's peak resident memory so far (MiB), read after the training steps.
+    pub peak_rss_mib: f64,
     /// Encode the newest frame per camera + one `act`.
     pub infer_ms: f64,
     /// Re-encode all `history` frames per camera + one `act`.
@@ -32,16 +43,40 @@ pub struct ModelBench {
     pub infer_speedup: f64,
 }
 
+/// User + system CPU seconds of this process.
+fn cpu_seconds() -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage writes a plain struct it is given.
+    let usage = unsafe {
+        libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr());
+        usage.assume_init()
+    };
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(usage.ru_utime) + t(usage.ru_stime)
+}
+
+/// Peak resident set of this process in MiB (Linux reports kilobytes).
+pub fn peak_rss_mib() -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: as in `cpu_seconds`.
+    let usage = unsafe {
+        libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr());
+        usage.assume_init()
+    };
+    usage.ru_maxrss as f64 / 1024.0
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v[v.len() / 2]
 }
 
-/// Times `train_steps` AdamW steps at `batch` and `infer_steps` batch-1 control steps (after
-/// one warm-up each); medians in milliseconds.
+/// Times `train_steps` AdamW steps at `batch` on one shard and on `shards`, and `infer_steps`
+/// batch-1 control steps (after one warm-up each); medians in milliseconds.
 pub fn bench_model(
     cfg: &ModelConfig,
     batch: usize,
+    shards: usize,
     train_steps: usize,
     infer_steps: usize,
 ) -> Result<ModelBench, ModelError> {
@@ -60,18 +95,28 @@ pub fn bench_model(
             .collect();
     }
     let mut opt = AdamWConfig::new().with_epsilon(1e-8).init();
-    let mut train = Vec::new();
-    for i in 0..train_steps + 1 {
-        let start = Instant::now();
-        let (losses, _) = net.loss(&data)?;
-        let grads = GradientsParams::from_grads(losses.total.backward(), &net);
-        net = opt.step(1e-4, net, grads);
-        let _ = losses.total.into_scalar::<f32>();
-        if i > 0 {
-            train.push(start.elapsed().as_secs_f64() * 1e3);
+    let mut timed = |shards: usize, net: &mut crate::ReinboT| -> Result<(f64, f64), ModelError> {
+        let mut times = Vec::new();
+        let mut cpu = 0.0;
+        let mut wall = 0.0;
+        for i in 0..train_steps + 1 {
+            let cpu_start = cpu_seconds();
+            let start = Instant::now();
+            let step = loss_and_gradients(net, &data, shards, i as u64)?;
+            *net = opt.step(1e-4, net.clone(), step.grads);
+            let elapsed = start.elapsed().as_secs_f64();
+            if i > 0 {
+                times.push(elapsed * 1e3);
+                cpu += cpu_seconds() - cpu_start;
+                wall += elapsed;
+            }
         }
-    }
-    let train_step_ms = median(train);
+        Ok((median(times), cpu / wall))
+    };
+    let (train_step_ms_one_shard, _) = timed(1, &mut net)?;
+    let shards = usable_shards(&net, shards);
+    let (train_step_ms, train_cores_busy) = timed(shards, &mut net)?;
+    let peak_rss_mib = peak_rss_mib();
 
     // Inference on the plain backend with one window.
     let net = net.valid();
@@ -122,8 +167,13 @@ pub fn bench_model(
         frozen_params: summary.frozen_params,
         batch,
         train_on_cached_features: cfg.vision.frozen,
+        shards,
         train_step_ms,
         train_samples_per_s: batch as f64 / (train_step_ms / 1e3),
+        train_step_ms_one_shard,
+        shard_speedup: train_step_ms_one_shard / train_step_ms,
+        train_cores_busy,
+        peak_rss_mib,
         infer_ms,
         infer_reencode_ms,
         infer_speedup: infer_reencode_ms / infer_ms,

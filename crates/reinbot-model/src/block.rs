@@ -7,6 +7,7 @@ use burn::tensor::activation::{gelu, relu};
 use serde::{Deserialize, Serialize};
 
 use crate::attention::{Attention, AttentionConfig};
+use crate::random::dropout;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Activation {
@@ -76,12 +77,10 @@ impl Block {
     /// may not attend.
     pub fn forward(&self, x: Tensor<3>, blocked: Option<Tensor<3, Bool>>) -> Tensor<3> {
         let h = self.ln_attn.forward(x.clone());
-        let x = x + self
-            .dropout
-            .forward(self.attn.forward(h.clone(), h, blocked));
+        let x = x + dropout(&self.dropout, self.attn.forward(h.clone(), h, blocked));
         let h = self.ln_mlp.forward(x.clone());
         let h = self.proj.forward(self.activation.apply(self.fc.forward(h)));
-        x + self.dropout.forward(h)
+        x + dropout(&self.dropout, h)
     }
 }
 

@@ -47,6 +47,34 @@ impl Targets {
     }
 }
 
+/// What each loss term is divided by: the counts of the entries it averages over, in the
+/// whole batch. A data-parallel shard divides its sums by the whole batch's counts, so that the
+/// shards' losses (and gradients) add up to the whole batch's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Denominators {
+    /// Valid steps (KL, outcome; ×rtg dim for L_RTG).
+    pub steps: f64,
+    /// Chunk entries inside the episode at valid steps (arm, gripper).
+    pub chunk_entries: f64,
+    /// Valid steps whose future frame exists (image).
+    pub future_frames: f64,
+}
+
+impl Denominators {
+    pub fn of(y: &Targets) -> Self {
+        let [b, t] = y.valid.dims();
+        let count = |x: Tensor<1>| x.into_scalar::<f32>() as f64;
+        let valid = y.valid.clone();
+        Self {
+            steps: count(valid.clone().sum()),
+            chunk_entries: count(
+                (y.chunk_present.clone() * valid.clone().reshape([b, t, 1])).sum(),
+            ),
+            future_frames: count((y.future_present.clone() * valid).sum()),
+        }
+    }
+}
+
 /// The total and each term, as scalars [1].
 #[derive(Debug, Clone)]
 pub struct Losses {
@@ -175,12 +203,29 @@ pub fn normalise_patches(patches: Tensor<3>) -> Tensor<3> {
     (patches - mean) / (var + 1e-6).sqrt()
 }
 
+/// Σ x·mask / max(count, 1): `masked_mean` with the count given.
+fn masked_sum_over<const D: usize>(x: Tensor<D>, mask: Tensor<D>, count: f64) -> Tensor<1> {
+    (x * mask).sum() / count.max(1.0)
+}
+
 /// The total loss and its terms.
 pub fn reinbot_loss(
     cfg: &ModelConfig,
     loss: &LossConfig,
     out: &TrainOutput,
     y: &Targets,
+) -> Losses {
+    reinbot_loss_over(cfg, loss, out, y, &Denominators::of(y))
+}
+
+/// The total loss and its terms, each sum divided by `den` (the whole batch's counts when `y`
+/// is one shard of it).
+pub fn reinbot_loss_over(
+    cfg: &ModelConfig,
+    loss: &LossConfig,
+    out: &TrainOutput,
+    y: &Targets,
+    den: &Denominators,
 ) -> Losses {
     let [b, t, k, arm_dim] = y.arm.dims();
     let n = b * t;
@@ -223,17 +268,24 @@ pub fn reinbot_loss(
 
     let arm_pred = out.actions.arm.clone().reshape([b, t, k, arm_dim]);
     let arm_err = smooth_l1(arm_pred, y.arm.clone(), loss.smooth_l1_beta).mean_dim(3);
-    let arm = (arm_err.reshape([b, t, k]) * weighted.clone()).sum()
-        / present.clone().sum().clamp_min(1.0);
+    let arm = masked_sum_over(
+        arm_err.reshape([b, t, k]),
+        weighted.clone(),
+        den.chunk_entries,
+    );
 
     let grip_logits = out.actions.gripper_logits.clone().reshape([b, t, k]);
-    let gripper = (bce_with_logits(grip_logits, y.gripper_open.clone()) * weighted).sum()
-        / present.sum().clamp_min(1.0);
+    let gripper = masked_sum_over(
+        bce_with_logits(grip_logits, y.gripper_open.clone()),
+        weighted,
+        den.chunk_entries,
+    );
 
     let kl = match &out.actions.posterior {
-        Some((mu, logvar)) => masked_mean(
+        Some((mu, logvar)) => masked_sum_over(
             kl_standard_normal(mu.clone(), logvar.clone()),
             valid.clone().reshape([n]),
+            den.steps,
         ),
         None => Tensor::<1>::zeros([1], &valid.device()),
     };
@@ -242,7 +294,8 @@ pub fn reinbot_loss(
         (Some(pred), Some(target)) => {
             let d = target.dims()[2];
             let e = expectile(pred.rtg.clone(), target.clone(), loss.expectile);
-            let mean = masked_mean(e, valid.clone().reshape([b, t, 1]).expand([b, t, d]));
+            let mask = valid.clone().reshape([b, t, 1]).expand([b, t, d]);
+            let mean = masked_sum_over(e, mask, den.steps * d as f64);
             Some(mean * y.rtg_scale.powi(2))
         }
         _ => None,
@@ -252,9 +305,10 @@ pub fn reinbot_loss(
         out.rtg.as_ref().and_then(|r| r.outcome.as_ref()),
         &y.outcome,
     ) {
-        (Some(pred), Some(target)) => Some(masked_mean(
+        (Some(pred), Some(target)) => Some(masked_sum_over(
             expectile(pred.clone(), target.clone(), loss.expectile),
             valid.clone().reshape([b, t, 1]),
+            den.steps,
         )),
         _ => None,
     };
@@ -275,7 +329,7 @@ pub fn reinbot_loss(
                 .mean_dim(2)
                 .mean_dim(1)
                 .reshape([b, t]);
-            sum = sum + masked_mean(err, present.clone());
+            sum = sum + masked_sum_over(err, present.clone(), den.future_frames);
         }
         Some(sum / out.images.len() as f64)
     });

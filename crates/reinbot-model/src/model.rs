@@ -270,11 +270,7 @@ impl ReinboT {
             return Some(target);
         }
         let [b, t, d] = target.dims();
-        let keep = Tensor::<3>::random(
-            [b, 1, 1],
-            burn::tensor::Distribution::Bernoulli(1.0 - cfg.value_dropout),
-            &target.device(),
-        );
+        let keep = crate::random::bernoulli([b, 1, 1], 1.0 - cfg.value_dropout, &target.device());
         Some(target * keep.expand([b, t, d]))
     }
 

@@ -27,6 +27,16 @@ pub struct OptimConfig {
     pub warmup_epochs: f64,
     /// Global gradient-norm clip (over all parameters together).
     pub clip_norm: f64,
+    /// Data-parallel shards of each batch, one thread each (`reinbot_model::parallel`): the
+    /// same gradient as one shard up to float rounding, with both cores of a 2-core machine
+    /// busy. Dropout draws one stream per shard, so a run reproduces for a given count; 1
+    /// runs the step on one thread (advantage-weighted runs always do).
+    #[serde(default = "default_shards")]
+    pub shards: usize,
+}
+
+fn default_shards() -> usize {
+    2
 }
 
 /// Which episodes go in.
@@ -139,6 +149,7 @@ impl TrainConfig {
                 max_steps: t.max_steps,
                 warmup_epochs: t.warmup_epochs,
                 clip_norm: 1.0,
+                shards: default_shards(),
             },
             checkpoint_every: 500,
             keep_last: 3,

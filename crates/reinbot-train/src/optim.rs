@@ -269,6 +269,7 @@ mod adamw_tests {
             max_steps: None,
             warmup_epochs: 0.0,
             clip_norm: 0.0,
+            shards: 1,
         };
         let mut opt = AdamW::new(&cfg);
         let (mut w, mut m, mut v) = ([1.0f64, -2.0], [0.0f64; 2], [0.0f64; 2]);

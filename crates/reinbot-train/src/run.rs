@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::GradientsParams;
 use burn::prelude::*;
 use indicatif::{ProgressBar, ProgressStyle};
 use reinbot_model::checkpoint;
@@ -24,6 +23,7 @@ use crate::config::TrainConfig;
 use crate::data::{DROPOUT, TrainData, stream};
 use crate::features::FeatureSource;
 use crate::optim::{AdamW, learning_rate};
+use reinbot_model::parallel::{StepGradients, loss_and_gradients};
 
 pub use reinbot_model::checkpoint::{
     RUN_CHECKPOINTS as CHECKPOINTS, RUN_FINAL as FINAL, RUN_STATE as STATE,
@@ -366,12 +366,8 @@ impl<'a> Trainer<'a> {
         let pos = step % self.per_epoch;
         let order = self.data.epoch_order(epoch);
         let windows = &order[pos * self.batch..(pos + 1) * self.batch];
-        // Dropout draws from Burn's global RNG: re-seed it from (seed, step).
-        self.device.seed(rand::Rng::random(&mut stream(
-            self.cfg.seed,
-            DROPOUT,
-            step as u64,
-        )));
+        // The forward pass's random draws (dropout) come from (seed, step), one stream per shard.
+        let forward_seed: u64 = rand::Rng::random(&mut stream(self.cfg.seed, DROPOUT, step as u64));
         let inner = self.device.clone().inner();
         let frozen_view = self.features.caches_frames().then(|| net.valid());
         let batch: TrainBatch = self.features.batch(
@@ -384,8 +380,8 @@ impl<'a> Trainer<'a> {
             &inner,
             Tensor::from_inner,
         )?;
-        let (l, _) = net.loss(&batch)?;
-        let values = l.values();
+        let StepGradients { values, grads } =
+            loss_and_gradients(&net, &batch, self.cfg.optim.shards, forward_seed)?;
         let loss = values[0].1;
         if !loss.is_finite() {
             return Err(TrainError::Diverged(format!(
@@ -403,7 +399,6 @@ impl<'a> Trainer<'a> {
             )));
         }
         let lr = learning_rate(step, self.cfg.optim.lr, self.warmup, self.total);
-        let grads = GradientsParams::from_grads(l.total.backward(), &net);
         let (net, grad_norm) = opt.step(net, grads, lr, self.cfg.optim.clip_norm);
         Ok(StepOutcome {
             net,

@@ -1,6 +1,7 @@
 //! `reinbot`: the command line over the reinbot crates.
 
 mod bench_cmd;
+mod bench_model_cmd;
 mod data_cmd;
 mod eval_cmd;
 mod model_cmd;

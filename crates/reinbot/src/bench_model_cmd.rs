@@ -1,0 +1,234 @@
+//! `reinbot bench model`: the network's training step and control step per preset, and, with
+//! `--compare-torch`, the same benchmark of its PyTorch twin (`bench/torch_twin/twin.py`) run in
+//! the same command, with the speed ratio.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use reinbot_core::Preset;
+use reinbot_model::ModelConfig;
+use reinbot_model::bench::{ModelBench, bench_model};
+use serde::Deserialize;
+
+#[derive(Args, Debug)]
+pub struct ModelArgs {
+    /// Presets to time.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "tiny,small,paper"
+    )]
+    presets: Vec<Preset>,
+    /// Training batch size.
+    #[arg(long, default_value_t = 8)]
+    batch: usize,
+    /// Data-parallel shards of the training step (one thread each); one shard is timed too.
+    #[arg(long, default_value_t = 2)]
+    shards: usize,
+    #[arg(long, default_value_t = 5)]
+    train_steps: usize,
+    #[arg(long, default_value_t = 10)]
+    infer_steps: usize,
+    /// Also run the PyTorch twin with the same settings (both of its attention paths) and
+    /// print the speed ratios.
+    #[arg(long)]
+    compare_torch: bool,
+    /// Python with torch for `--compare-torch` (`bench/torch_twin/setup.sh` makes this one).
+    #[arg(
+        long,
+        env = "REINBOT_TORCH_PYTHON",
+        default_value = "bench/torch_twin/.venv/bin/python"
+    )]
+    python: PathBuf,
+    /// The twin's script.
+    #[arg(long, default_value = "bench/torch_twin/twin.py")]
+    twin: PathBuf,
+    #[arg(long)]
+    json: bool,
+}
+
+/// The fields of the twin's JSON that are compared.
+#[derive(Debug, Clone, Deserialize, serde::Serialize)]
+struct TorchRow {
+    preset: String,
+    train_step_ms: f64,
+    infer_ms: f64,
+    infer_reencode_ms: f64,
+}
+
+#[derive(Deserialize)]
+struct TorchReport {
+    results: Vec<TorchRow>,
+}
+
+/// The twin's fastest run of each measure for one preset, over its attention paths.
+#[derive(Debug, Clone, serde::Serialize)]
+struct TorchBest {
+    train_step_ms: f64,
+    train_attention: String,
+    infer_ms: f64,
+    infer_attention: String,
+}
+
+fn run_twin(args: &ModelArgs, preset: Preset, threads: usize) -> Result<TorchBest> {
+    if !args.twin.exists() {
+        bail!(
+            "--compare-torch: no twin at {} (run from the repository root or pass --twin)",
+            args.twin.display()
+        );
+    }
+    let mut best: Option<TorchBest> = None;
+    for attention in ["sdpa", "manual"] {
+        let out = Command::new(&args.python)
+            .arg(&args.twin)
+            .args(["--json", "--preset", preset.name(), "--attn", attention])
+            .args(["--batch", &args.batch.to_string()])
+            .args(["--train-steps", &args.train_steps.max(1).to_string()])
+            .args(["--infer-steps", &args.infer_steps.max(1).to_string()])
+            .args(["--threads", &threads.to_string()])
+            .output()
+            .with_context(|| {
+                format!(
+                    "--compare-torch: could not run {} (make it with bench/torch_twin/setup.sh or pass --python)",
+                    args.python.display()
+                )
+            })?;
+        if !out.status.success() {
+            bail!(
+                "the PyTorch twin failed ({}): {}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        let report: TorchReport = serde_json::from_slice(&out.stdout)
+            .context("the PyTorch twin's output is not the JSON report it should print")?;
+        let row = report
+            .results
+            .into_iter()
+            .next()
+            .context("the PyTorch twin reported no result")?;
+        let b = best.get_or_insert(TorchBest {
+            train_step_ms: f64::INFINITY,
+            train_attention: String::new(),
+            infer_ms: f64::INFINITY,
+            infer_attention: String::new(),
+        });
+        if row.train_step_ms < b.train_step_ms {
+            b.train_step_ms = row.train_step_ms;
+            b.train_attention = attention.into();
+        }
+        if row.infer_ms < b.infer_ms {
+            b.infer_ms = row.infer_ms;
+            b.infer_attention = attention.into();
+        }
+    }
+    best.context("no twin run")
+}
+
+fn print_header(compare: bool) {
+    print!(
+        "{:<6} {:>10} {:>6} {:>9} {:>9} {:>7} {:>6} {:>8} {:>9} {:>9}",
+        "preset",
+        "trainable",
+        "shards",
+        "train ms",
+        "1-shard",
+        "speedup",
+        "cores",
+        "peak MiB",
+        "infer ms",
+        "re-encode"
+    );
+    if compare {
+        print!(
+            " {:>9} {:>7} {:>9} {:>7}",
+            "torch tr", "vs torch", "torch inf", "vs torch"
+        );
+    }
+    println!();
+}
+
+fn print_row(r: &ModelBench, torch: Option<&TorchBest>) {
+    print!(
+        "{:<6} {:>10} {:>6} {:>9.1} {:>9.1} {:>6.2}x {:>6.2} {:>8.0} {:>9.2} {:>9.2}",
+        r.preset,
+        r.trainable_params,
+        r.shards,
+        r.train_step_ms,
+        r.train_step_ms_one_shard,
+        r.shard_speedup,
+        r.train_cores_busy,
+        r.peak_rss_mib,
+        r.infer_ms,
+        r.infer_reencode_ms
+    );
+    if let Some(t) = torch {
+        print!(
+            " {:>9.1} {:>7.2}x {:>9.2} {:>7.2}x",
+            t.train_step_ms,
+            t.train_step_ms / r.train_step_ms,
+            t.infer_ms,
+            t.infer_ms / r.infer_ms
+        );
+    }
+    println!();
+}
+
+pub fn run(args: ModelArgs) -> Result<()> {
+    let threads = rayon::current_num_threads();
+    if !args.json {
+        print_header(args.compare_torch);
+    }
+    let mut rows = Vec::new();
+    for p in &args.presets {
+        let cfg = ModelConfig::for_preset(*p);
+        let r = bench_model(
+            &cfg,
+            args.batch,
+            args.shards,
+            args.train_steps.max(1),
+            args.infer_steps.max(1),
+        )?;
+        let torch = if args.compare_torch {
+            Some(run_twin(&args, *p, threads)?)
+        } else {
+            None
+        };
+        if !args.json {
+            print_row(&r, torch.as_ref());
+        }
+        // reinbot's fields at the top level (what bench/torch_twin/compare.py reads), the
+        // twin's beside them.
+        let mut row = serde_json::to_value(&r)?;
+        if let (Some(t), Some(map)) = (&torch, row.as_object_mut()) {
+            map.insert("torch".into(), serde_json::to_value(t)?);
+            map.insert(
+                "train_speed_vs_torch".into(),
+                (t.train_step_ms / r.train_step_ms).into(),
+            );
+            map.insert(
+                "control_speed_vs_torch".into(),
+                (t.infer_ms / r.infer_ms).into(),
+            );
+        }
+        rows.push(row);
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "backend": "flex (CPU)",
+                "threads": threads,
+                "results": rows,
+            }))?
+        );
+    } else if args.compare_torch {
+        println!(
+            "vs torch: PyTorch's time over reinbot's (above 1: reinbot faster), against the faster of the twin's two attention paths; {threads} threads each"
+        );
+    }
+    Ok(())
+}
