@@ -9,6 +9,17 @@ use burn::tensor::ops::AttentionModuleOptions;
 
 use crate::random::dropout;
 
+/// The masks of [`Attention::forward_split`], true where attention is blocked.
+#[derive(Debug, Clone)]
+pub struct SplitMasks {
+    /// [batch or 1, n_in, n_in]; None: every input reads every input.
+    pub inputs: Option<Tensor<3, Bool>>,
+    /// [batch or 1, nq, n_in].
+    pub queries: Tensor<3, Bool>,
+    /// [batch, nq]: queries at padded steps, whose own key is blocked too.
+    pub queries_padded: Option<Tensor<2, Bool>>,
+}
+
 #[derive(Config, Debug)]
 pub struct AttentionConfig {
     /// Width of the inputs and the output.
@@ -95,5 +106,76 @@ impl Attention {
         };
         let mixed = mixed.swap_dims(1, 2).reshape([b, nq, h * d]);
         self.out.forward(mixed)
+    }
+
+    /// The GPT layout's attention with inputs and queries apart. Input tokens attend to input
+    /// tokens (`inputs_blocked` [batch or 1, n_in, n_in]); each query attends to the input
+    /// tokens (`queries_blocked` [batch or 1, nq, n_in]) and to itself (unless `self_blocked`
+    /// [batch, nq] says it is padding), never to another query: the full mask over
+    /// [inputs; queries] without the score columns that it blocks anyway. Returns the inputs'
+    /// outputs (when `inputs_out`: a last layer has no reader of them) and the queries'.
+    pub fn forward_split(
+        &self,
+        inputs: Tensor<3>,
+        queries: Tensor<3>,
+        masks: &SplitMasks,
+        inputs_out: bool,
+    ) -> (Option<Tensor<3>>, Tensor<3>) {
+        let [b, n_in, _] = inputs.dims();
+        let nq = queries.dims()[1];
+        let (h, d) = (self.heads, self.head_dim);
+        let split = |x: Tensor<3>, n: usize| x.reshape([b, n, h, d]).swap_dims(1, 2); // [b, h, n, d]
+        let merge =
+            |x: Tensor<4>, n: usize| self.out.forward(x.swap_dims(1, 2).reshape([b, n, h * d]));
+        let scale = 1.0 / (d as f64).sqrt();
+        let k_in = split(self.key.forward(inputs.clone()), n_in);
+        let v_in = split(self.value.forward(inputs.clone()), n_in);
+        let expand = |m: &Tensor<3, Bool>, n: usize| {
+            let mb = m.dims()[0];
+            m.clone().reshape([mb, 1, n, n_in]).expand([b, h, n, n_in])
+        };
+
+        let inputs_out = inputs_out.then(|| {
+            let q = split(self.query.forward(inputs), n_in);
+            let mask = masks.inputs.as_ref().map(|m| expand(m, n_in));
+            let mixed = if q.device().is_autodiff() {
+                let mut scores = (q * scale).matmul(k_in.clone().swap_dims(2, 3));
+                if let Some(mask) = mask {
+                    scores = scores.mask_fill(mask, -1.0e9);
+                }
+                dropout(&self.dropout, softmax(scores, 3)).matmul(v_in.clone())
+            } else {
+                attention(
+                    q,
+                    k_in.clone(),
+                    v_in.clone(),
+                    mask,
+                    None,
+                    AttentionModuleOptions::default(),
+                )
+            };
+            merge(mixed, n_in)
+        });
+
+        let q = split(self.query.forward(queries.clone()), nq) * scale;
+        let k_q = split(self.key.forward(queries.clone()), nq);
+        let v_q = split(self.value.forward(queries), nq);
+        let to_inputs = q
+            .clone()
+            .matmul(k_in.swap_dims(2, 3))
+            .mask_fill(expand(&masks.queries, nq), -1.0e9); // [b, h, nq, n_in]
+        let mut to_self = (q * k_q).sum_dim(3); // [b, h, nq, 1]
+        if let Some(padded) = &masks.queries_padded {
+            let padded = padded.clone().reshape([b, 1, nq, 1]).expand([b, h, nq, 1]);
+            to_self = to_self.mask_fill(padded, -1.0e9);
+        }
+        let weights = dropout(
+            &self.dropout,
+            softmax(Tensor::cat(vec![to_inputs, to_self], 3), 3),
+        );
+        let on_inputs = weights.clone().slice([0..b, 0..h, 0..nq, 0..n_in]);
+        let on_self = weights.slice([0..b, 0..h, 0..nq, n_in..n_in + 1]);
+        let mixed = on_inputs.matmul(v_in) + on_self * v_q;
+        (inputs_out, merge(mixed, nq))
     }
 }

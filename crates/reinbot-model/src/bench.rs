@@ -14,7 +14,7 @@ use serde::Serialize;
 use crate::ModelError;
 use crate::batch::{FrameInput, synthetic_batch};
 use crate::config::ModelConfig;
-use crate::parallel::{loss_and_gradients, usable_shards};
+use crate::parallel::{StepPlan, loss_and_gradients, usable_shards};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelBench {
@@ -26,6 +26,8 @@ pub struct ModelBench {
     pub train_on_cached_features: bool,
     /// Data-parallel shards of the timed training step ([`crate::parallel`]).
     pub shards: usize,
+    /// Windows per forward pass within a shard (None: the shard's whole part).
+    pub micro_batch: Option<usize>,
     pub train_step_ms: f64,
     pub train_samples_per_s: f64,
     /// The same step on one shard (one thread driving Burn's kernels), timed in the same run.
@@ -44,7 +46,7 @@ pub struct ModelBench {
 }
 
 /// User + system CPU seconds of this process.
-fn cpu_seconds() -> f64 {
+pub fn cpu_seconds() -> f64 {
     let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
     // SAFETY: getrusage writes a plain struct it is given.
     let usage = unsafe {
@@ -71,12 +73,14 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Times `train_steps` AdamW steps at `batch` on one shard and on `shards`, and `infer_steps`
+/// Times `train_steps` AdamW steps at `batch` on one shard and on `shards` (each in pieces of
+/// at most `micro_batch` windows), and `infer_steps`
 /// batch-1 control steps (after one warm-up each); medians in milliseconds.
 pub fn bench_model(
     cfg: &ModelConfig,
     batch: usize,
     shards: usize,
+    micro_batch: Option<usize>,
     train_steps: usize,
     infer_steps: usize,
 ) -> Result<ModelBench, ModelError> {
@@ -102,7 +106,15 @@ pub fn bench_model(
         for i in 0..train_steps + 1 {
             let cpu_start = cpu_seconds();
             let start = Instant::now();
-            let step = loss_and_gradients(net, &data, shards, i as u64)?;
+            let step = loss_and_gradients(
+                net,
+                &data,
+                StepPlan {
+                    shards,
+                    micro_batch,
+                },
+                i as u64,
+            )?;
             *net = opt.step(1e-4, net.clone(), step.grads);
             let elapsed = start.elapsed().as_secs_f64();
             if i > 0 {
@@ -168,6 +180,7 @@ pub fn bench_model(
         batch,
         train_on_cached_features: cfg.vision.frozen,
         shards,
+        micro_batch,
         train_step_ms,
         train_samples_per_s: batch as f64 / (train_step_ms / 1e3),
         train_step_ms_one_shard,

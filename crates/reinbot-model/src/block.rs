@@ -6,7 +6,7 @@ use burn::prelude::*;
 use burn::tensor::activation::{gelu, relu};
 use serde::{Deserialize, Serialize};
 
-use crate::attention::{Attention, AttentionConfig};
+use crate::attention::{Attention, AttentionConfig, SplitMasks};
 use crate::random::dropout;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -81,6 +81,36 @@ impl Block {
         let h = self.ln_mlp.forward(x.clone());
         let h = self.proj.forward(self.activation.apply(self.fc.forward(h)));
         x + dropout(&self.dropout, h)
+    }
+}
+
+impl Block {
+    /// [`Block::forward`] over the GPT layout with inputs and queries apart
+    /// ([`Attention::forward_split`]); without `inputs_out` the inputs' update (attention
+    /// output, MLP) is skipped and `None` returned.
+    pub fn forward_split(
+        &self,
+        inputs: Tensor<3>,
+        queries: Tensor<3>,
+        masks: &SplitMasks,
+        inputs_out: bool,
+    ) -> (Option<Tensor<3>>, Tensor<3>) {
+        let (attn_in, attn_q) = self.attn.forward_split(
+            self.ln_attn.forward(inputs.clone()),
+            self.ln_attn.forward(queries.clone()),
+            masks,
+            inputs_out,
+        );
+        let residual = |x: Tensor<3>, a: Tensor<3>| {
+            let x = x + dropout(&self.dropout, a);
+            let h = self.ln_mlp.forward(x.clone());
+            let h = self.proj.forward(self.activation.apply(self.fc.forward(h)));
+            x + dropout(&self.dropout, h)
+        };
+        (
+            attn_in.map(|a| residual(inputs, a)),
+            residual(queries, attn_q),
+        )
     }
 }
 

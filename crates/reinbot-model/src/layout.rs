@@ -81,6 +81,34 @@ impl TokenLayout {
     }
 
     /// Input (non-query) slots, in order.
+    /// Input tokens per step; they come first in every step ([`TokenLayout::gr1`]).
+    pub fn inputs_per_step(&self) -> usize {
+        self.slots.iter().filter(|s| !s.is_query()).count()
+    }
+
+    /// Query tokens per step; they follow the inputs.
+    pub fn queries_per_step(&self) -> usize {
+        self.slots.len() - self.inputs_per_step()
+    }
+
+    /// Whether every step lists its inputs before its queries (what the backbone's split
+    /// attention relies on).
+    pub fn queries_last(&self) -> bool {
+        let p_in = self.inputs_per_step();
+        self.slots
+            .iter()
+            .enumerate()
+            .all(|(i, s)| s.is_query() == (i >= p_in))
+    }
+
+    /// Where `slot` sits among a step's query tokens (the backbone's output axis).
+    pub fn query_position(&self, slot: Slot) -> Option<usize> {
+        self.slots
+            .iter()
+            .filter(|s| s.is_query())
+            .position(|s| *s == slot)
+    }
+
     pub fn inputs(&self) -> Vec<usize> {
         (0..self.slots.len())
             .filter(|i| !self.slots[*i].is_query())

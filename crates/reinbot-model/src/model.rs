@@ -209,9 +209,10 @@ impl ReinboT {
         Ok(x)
     }
 
+    /// One query slot's outputs [b, t, hidden] from the backbone's query outputs.
     fn slot(out: &Tensor<4>, layout: &TokenLayout, slot: Slot) -> Tensor<3> {
         let [b, t, _, h] = out.dims();
-        let i = layout.position(slot).expect("slot in layout");
+        let i = layout.query_position(slot).expect("query slot in layout");
         out.clone()
             .slice([0..b, 0..t, i..i + 1, 0..h])
             .reshape([b, t, h])
@@ -315,7 +316,7 @@ impl ReinboT {
         if let (Some(decoder), Some(cfg)) = (&self.image_decoder, &self.config.image_decoder) {
             for camera in 0..self.config.cameras.len() {
                 let first = layout
-                    .position(Slot::ImageQuery { camera, index: 0 })
+                    .query_position(Slot::ImageQuery { camera, index: 0 })
                     .expect("image query in layout");
                 let tokens = out
                     .clone()

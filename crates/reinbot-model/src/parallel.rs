@@ -6,12 +6,13 @@
 //! forward/backward keeps ~1.1 cores busy; shards keep every core busy. Each shard divides its
 //! loss sums by the whole batch's counts ([`Denominators`]), so the shards' losses add up to
 //! the whole batch's loss and their gradients to its gradient: the same step as one thread,
-//! up to the order of float additions. Dropout masks are drawn from one stream per shard
+//! up to the order of float additions. A shard may run its part in micro-batches one after
+//! another ([`StepPlan::micro_batch`]) to bound the memory the graphs hold. Dropout masks are drawn from one stream per shard
 //! ([`crate::random::with_stream`]), so a run is reproducible for a given shard count.
 
 use std::ops::Range;
 
-use burn::module::Module;
+use burn::module::{Module, ModuleMapper, Param};
 use burn::optim::{GradientsAccumulator, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::kind::Basic;
@@ -28,6 +29,22 @@ use crate::text::LanguageInput;
 pub struct StepGradients {
     pub values: Vec<(&'static str, f32)>,
     pub grads: GradientsParams,
+}
+
+/// Re-roots every parameter as a new autodiff leaf with the same id and value. Unlike
+/// `Module::fork`, whose `to_device` records a step on the original leaf that no backward pass
+/// ever consumes (Burn's autodiff then keeps it, and with one fork per step each step got
+/// slower than the last: 791 → 468 samples/s over 600 tiny steps), this records nothing.
+struct FreshLeaves;
+
+impl ModuleMapper for FreshLeaves {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        param.map(|t| {
+            let trainable = t.is_require_grad();
+            let leaf = Tensor::from_inner(t.inner());
+            if trainable { leaf.require_grad() } else { leaf }
+        })
+    }
 }
 
 /// `n` items split into `shards` contiguous ranges whose sizes differ by at most one.
@@ -49,46 +66,84 @@ pub fn usable_shards(net: &ReinboT, shards: usize) -> usize {
     }
 }
 
-/// Forward, loss and backward of `batch` over up to `shards` threads, with the forward pass's
+/// How a step's batch is spread: over `shards` threads at once, each running its part in
+/// pieces of at most `micro_batch` windows one after another (gradients summed), so that the
+/// autodiff graphs held at once cover `shards × micro_batch` windows, not the batch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepPlan {
+    pub shards: usize,
+    /// None: each shard in one piece.
+    pub micro_batch: Option<usize>,
+}
+
+impl StepPlan {
+    pub fn threads(shards: usize) -> Self {
+        Self {
+            shards,
+            micro_batch: None,
+        }
+    }
+}
+
+/// Forward, loss and backward of `batch` as `plan` spreads it, with the forward pass's
 /// randomness drawn from `seed`. The summed loss values and the gradient of the whole batch.
 pub fn loss_and_gradients(
     net: &ReinboT,
     batch: &TrainBatch,
-    shards: usize,
+    plan: StepPlan,
     seed: u64,
 ) -> Result<StepGradients, ModelError> {
     let den = Denominators::of(&batch.targets);
-    let ranges = shard_ranges(batch.batch_size(), usable_shards(net, shards));
+    let n = batch.batch_size();
+    let ranges = shard_ranges(n, usable_shards(net, plan.shards));
+    // One shard: its pieces in order on this thread, one autodiff graph at a time.
     let run = |net: &ReinboT, part: &TrainBatch, seed: u64| {
         with_stream(seed, || -> Result<_, ModelError> {
-            let obs = net.observations(part);
-            let cfg = net.config();
-            let value = cfg
-                .rtg
-                .as_ref()
-                .and_then(|r| part.targets.value(r.conditioning));
-            let out = net.forward(&obs, &part.chunks(), value)?;
-            let losses = reinbot_loss_over(cfg, &cfg.loss, &out, &part.targets, &den);
-            let values = losses.values();
-            let grads = GradientsParams::from_grads(losses.total.backward(), net);
-            Ok((values, grads))
+            let size = part.batch_size();
+            let pieces = size.div_ceil(plan.micro_batch.unwrap_or(size).max(1));
+            let mut values: Vec<(&'static str, f32)> = Vec::new();
+            let mut accumulator = GradientsAccumulator::<ReinboT>::new();
+            for r in shard_ranges(size, pieces) {
+                let piece = if pieces == 1 {
+                    part.clone()
+                } else {
+                    part.shard(r)
+                };
+                let obs = net.observations(&piece);
+                let cfg = net.config();
+                let value = cfg
+                    .rtg
+                    .as_ref()
+                    .and_then(|r| piece.targets.value(r.conditioning));
+                let out = net.forward(&obs, &piece.chunks(), value)?;
+                let losses = reinbot_loss_over(cfg, &cfg.loss, &out, &piece.targets, &den);
+                add_values(&mut values, losses.values());
+                let grads = GradientsParams::from_grads(losses.total.backward(), net);
+                if pieces == 1 {
+                    return Ok((values, grads));
+                }
+                accumulator.accumulate(net, grads);
+            }
+            Ok((values, accumulator.grads()))
         })
     };
     if ranges.len() <= 1 {
         let (values, grads) = run(net, batch, seed)?;
         return Ok(StepGradients { values, grads });
     }
-    let device = batch.state_arm.device();
     let parts: Vec<(ReinboT, TrainBatch, u64)> = ranges
         .iter()
         .enumerate()
         .map(|(i, r)| {
             let shard_seed = seed ^ (i as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-            (
-                net.clone().fork(&device),
-                batch.shard(r.clone()),
-                shard_seed,
-            )
+            // Shard 0 runs on the network's own parameters, the others on copies whose
+            // parameters are fresh autodiff leaves, so that no two graphs share a node.
+            let local = if i == 0 {
+                net.clone()
+            } else {
+                net.clone().map(&mut FreshLeaves)
+            };
+            (local, batch.shard(r.clone()), shard_seed)
         })
         .collect();
     let results: Vec<_> = parts
@@ -98,20 +153,25 @@ pub fn loss_and_gradients(
     let mut values: Vec<(&'static str, f32)> = Vec::new();
     let mut accumulator = GradientsAccumulator::<ReinboT>::new();
     for (shard_values, grads) in results {
-        if values.is_empty() {
-            values = shard_values;
-        } else {
-            for ((_, sum), (_, v)) in values.iter_mut().zip(shard_values) {
-                *sum += v;
-            }
-        }
+        add_values(&mut values, shard_values);
         accumulator.accumulate(net, grads);
     }
-    // `rtg_weighted` is λ·rtg of the sums, which is the sum of the shards' — linear like the rest.
     Ok(StepGradients {
         values,
         grads: accumulator.grads(),
     })
+}
+
+/// Adds one piece's loss values to the running sums (every term, `rtg_weighted` included, is
+/// linear in the piece's sums, so the sums are the whole batch's values).
+fn add_values(sums: &mut Vec<(&'static str, f32)>, piece: Vec<(&'static str, f32)>) {
+    if sums.is_empty() {
+        *sums = piece;
+    } else {
+        for ((_, sum), (_, v)) in sums.iter_mut().zip(piece) {
+            *sum += v;
+        }
+    }
 }
 
 fn rows<const D: usize, K: Basic>(x: &Tensor<D, K>, r: &Range<usize>) -> Tensor<D, K> {

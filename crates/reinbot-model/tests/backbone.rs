@@ -1,5 +1,6 @@
 //! The backbone's masks: a query's input changes no other output, a timestep changes nothing
-//! before it, padded timesteps are ignored, and dropping [IMAGE] queries changes nothing else.
+//! before it, padded timesteps are ignored, and dropping [IMAGE] queries changes nothing else;
+//! its split attention gives the query outputs of the full mask.
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
@@ -25,7 +26,9 @@ fn the_output_has_the_input_shape() {
         cfg.backbone.hidden,
     );
     let x = Tensor::<4>::random([3, t, p, h], Distribution::Normal(0.0, 1.0), &device);
-    assert_eq!(bb.forward(x, &layout, None).dims(), [3, t, p, h]);
+    let pq = layout.queries_per_step();
+    assert_eq!(bb.forward(x.clone(), &layout, None).dims(), [3, t, pq, h]);
+    assert_eq!(bb.forward_full(x, &layout, None).dims(), [3, t, p, h]);
 }
 
 #[test]
@@ -37,12 +40,12 @@ fn perturbing_a_query_token_changes_no_other_output() {
         cfg.backbone.hidden,
     );
     let x = Tensor::<4>::random([2, t, p, h], Distribution::Normal(0.0, 1.0), &device);
-    let base = bb.forward(x.clone(), &layout, None);
+    let base = bb.forward_full(x.clone(), &layout, None);
     let q = layout.position(reinbot_model::Slot::ActionQuery).unwrap();
     let bump = Tensor::<4>::random([2, 1, 1, h], Distribution::Normal(0.0, 5.0), &device);
     let old = x.clone().slice([0..2, 1..2, q..q + 1, 0..h]);
     let x2 = x.slice_assign([0..2, 1..2, q..q + 1, 0..h], old + bump);
-    let out = bb.forward(x2, &layout, None);
+    let out = bb.forward_full(x2, &layout, None);
     let diff = (out.clone() - base.clone()).abs().sum_dim(3); // [2, t, p, 1]
     let d: Vec<f32> = diff.into_data().try_to_vec::<f32>().unwrap();
     for (i, v) in d.iter().enumerate() {
@@ -66,6 +69,7 @@ fn a_timestep_changes_nothing_at_earlier_timesteps() {
         layout.tokens_per_step(),
         cfg.backbone.hidden,
     );
+    let pq = layout.queries_per_step();
     let x = Tensor::<4>::random([1, t, p, h], Distribution::Normal(0.0, 1.0), &device);
     let base = bb.forward(x.clone(), &layout, None);
     let s = 2;
@@ -76,15 +80,15 @@ fn a_timestep_changes_nothing_at_earlier_timesteps() {
     let out = bb.forward(x2, &layout, None);
     assert_eq!(
         max_abs_diff(
-            &out.clone().slice([0..1, 0..s, 0..p, 0..h]),
-            &base.clone().slice([0..1, 0..s, 0..p, 0..h])
+            &out.clone().slice([0..1, 0..s, 0..pq, 0..h]),
+            &base.clone().slice([0..1, 0..s, 0..pq, 0..h])
         ),
         0.0
     );
     assert!(
         max_abs_diff(
-            &out.slice([0..1, s..t, 0..p, 0..h]),
-            &base.slice([0..1, s..t, 0..p, 0..h])
+            &out.slice([0..1, s..t, 0..pq, 0..h]),
+            &base.slice([0..1, s..t, 0..pq, 0..h])
         ) > 1e-3
     );
 }
@@ -108,10 +112,11 @@ fn padded_timesteps_are_not_read() {
         Tensor::<4>::random([1, 2, p, h], Distribution::Normal(0.0, 9.0), &device),
     );
     let out = bb.forward(x2, &layout, Some(valid));
+    let pq = layout.queries_per_step();
     assert_eq!(
         max_abs_diff(
-            &out.slice([0..1, 2..t, 0..p, 0..h]),
-            &base.slice([0..1, 2..t, 0..p, 0..h])
+            &out.slice([0..1, 2..t, 0..pq, 0..h]),
+            &base.slice([0..1, 2..t, 0..pq, 0..h])
         ),
         0.0
     );
@@ -131,9 +136,53 @@ fn dropping_image_queries_changes_no_other_output() {
     let keep = lean.tokens_per_step();
     // Image queries come last in each timestep.
     let out = bb.forward(x.slice([0..1, 0..t, 0..keep, 0..h]), &lean, None);
-    let d = max_abs_diff(&out, &full.slice([0..1, 0..t, 0..keep, 0..h]));
+    let lean_q = lean.queries_per_step();
+    let d = max_abs_diff(&out, &full.slice([0..1, 0..t, 0..lean_q, 0..h]));
     assert!(d < 1e-5, "outputs differ by {d}");
     assert!(keep < p);
+}
+
+/// The split attention's query outputs against the full mask's, with padded steps, on the
+/// plain backend (fused attention for the inputs) and on autodiff (the manual path).
+#[test]
+fn the_split_attention_gives_the_full_masks_query_outputs() {
+    let (_, layout, _, cfg) = setup();
+    for device in [Device::flex(), Device::flex().autodiff()] {
+        let bb = cfg.backbone.init(&device);
+        let (t, p, h) = (
+            cfg.backbone.history,
+            layout.tokens_per_step(),
+            cfg.backbone.hidden,
+        );
+        let (p_in, pq) = (layout.inputs_per_step(), layout.queries_per_step());
+        let valid_v: Vec<bool> = (0..2 * t).map(|i| i % t >= i / t).collect(); // window 1 starts padded
+        let valid = Tensor::<1, Bool>::from_bool(TensorData::new(valid_v, [2 * t]), &device)
+            .reshape([2, t]);
+        let x = Tensor::<4>::random([2, t, p, h], Distribution::Normal(0.0, 1.0), &device);
+        for lay in [layout.clone(), layout.without_image_queries()] {
+            let (p_l, pq_l) = (lay.tokens_per_step(), lay.queries_per_step());
+            let x = x.clone().slice([0..2, 0..t, 0..p_l, 0..h]);
+            let fast = bb.forward(x.clone(), &lay, Some(valid.clone()));
+            let full = bb.forward_full(x, &lay, Some(valid.clone())).slice([
+                0..2,
+                0..t,
+                p_in..p_in + pq_l,
+                0..h,
+            ]);
+            // Padded steps' outputs are read by nothing; compare the valid ones.
+            for (w, first_valid) in [(0usize, 0usize), (1, 1)] {
+                let a = fast
+                    .clone()
+                    .slice([w..w + 1, first_valid..t, 0..pq_l, 0..h]);
+                let b = full
+                    .clone()
+                    .slice([w..w + 1, first_valid..t, 0..pq_l, 0..h]);
+                let d = max_abs_diff(&a, &b);
+                assert!(d < 1e-5, "query outputs differ by {d} (window {w})");
+            }
+        }
+        assert!(pq < p && p_in + pq == p);
+    }
 }
 
 #[test]

@@ -6,7 +6,7 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use reinbot_model::model::Observations;
-use reinbot_model::parallel::loss_and_gradients;
+use reinbot_model::parallel::{StepPlan, loss_and_gradients};
 use reinbot_model::text::LanguageInput;
 use reinbot_model::{ModelConfig, synthetic_batch};
 
@@ -44,14 +44,14 @@ impl ModuleVisitor for GradDiff<'_> {
 }
 
 #[test]
-fn shards_sum_to_the_whole_batchs_losses_and_gradients() {
+fn shards_and_micro_batches_sum_to_the_whole_batchs_losses_and_gradients() {
     let cfg = config();
     let device = Device::flex().autodiff();
     device.seed(4);
     let net = cfg.init(&device).unwrap();
     // 5 windows: shards of 2 and 3, so a per-shard mean would be wrong; one padded step each.
     let batch = synthetic_batch(&cfg, 5, 1, &device);
-    let whole = loss_and_gradients(&net, &batch, 1, 0).unwrap();
+    let whole = loss_and_gradients(&net, &batch, StepPlan::threads(1), 0).unwrap();
     let (plain, _) = net.loss(&batch).unwrap();
     for ((name, a), (_, b)) in whole.values.iter().zip(plain.values()) {
         assert!(
@@ -59,13 +59,18 @@ fn shards_sum_to_the_whole_batchs_losses_and_gradients() {
             "{name}: {a} vs {b}"
         );
     }
-    for shards in [2, 3] {
-        let split = loss_and_gradients(&net, &batch, shards, 0).unwrap();
+    let plans = [(2, None), (3, None), (1, Some(2)), (2, Some(1))];
+    for (shards, micro_batch) in plans {
+        let plan = StepPlan {
+            shards,
+            micro_batch,
+        };
+        let split = loss_and_gradients(&net, &batch, plan, 0).unwrap();
         assert_eq!(split.values.len(), whole.values.len());
         for ((name, a), (_, b)) in split.values.iter().zip(&whole.values) {
             assert!(
                 (a - b).abs() <= 1e-5 * b.abs().max(1.0),
-                "{shards} shards, {name}: {a} vs {b}"
+                "{plan:?}, {name}: {a} vs {b}"
             );
         }
         let mut diff = GradDiff {
@@ -79,7 +84,7 @@ fn shards_sum_to_the_whole_batchs_losses_and_gradients() {
         assert!(diff.compared > 50, "compared {} gradients", diff.compared);
         assert!(
             diff.max_diff <= 1e-5 * diff.max_abs.max(1.0),
-            "{shards} shards: gradients differ by {} (largest {})",
+            "{plan:?}: gradients differ by {} (largest {})",
             diff.max_diff,
             diff.max_abs
         );

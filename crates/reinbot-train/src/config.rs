@@ -33,10 +33,24 @@ pub struct OptimConfig {
     /// runs the step on one thread (advantage-weighted runs always do).
     #[serde(default = "default_shards")]
     pub shards: usize,
+    /// Windows per forward pass within a shard, run one after another with their gradients
+    /// summed (the same step; bounds the memory of large presets). None: a shard's whole part.
+    #[serde(default)]
+    pub micro_batch: Option<usize>,
 }
 
 fn default_shards() -> usize {
     2
+}
+
+impl OptimConfig {
+    /// How each step spreads its batch over threads and micro-batches.
+    pub fn step_plan(&self) -> reinbot_model::parallel::StepPlan {
+        reinbot_model::parallel::StepPlan {
+            shards: self.shards,
+            micro_batch: self.micro_batch,
+        }
+    }
 }
 
 /// Which episodes go in.
@@ -150,6 +164,7 @@ impl TrainConfig {
                 warmup_epochs: t.warmup_epochs,
                 clip_norm: 1.0,
                 shards: default_shards(),
+                micro_batch: None,
             },
             checkpoint_every: 500,
             keep_last: 3,

@@ -270,6 +270,7 @@ mod adamw_tests {
             warmup_epochs: 0.0,
             clip_norm: 0.0,
             shards: 1,
+            micro_batch: None,
         };
         let mut opt = AdamW::new(&cfg);
         let (mut w, mut m, mut v) = ([1.0f64, -2.0], [0.0f64; 2], [0.0f64; 2]);

@@ -381,7 +381,7 @@ impl<'a> Trainer<'a> {
             Tensor::from_inner,
         )?;
         let StepGradients { values, grads } =
-            loss_and_gradients(&net, &batch, self.cfg.optim.shards, forward_seed)?;
+            loss_and_gradients(&net, &batch, self.cfg.optim.step_plan(), forward_seed)?;
         let loss = values[0].1;
         if !loss.is_finite() {
             return Err(TrainError::Diverged(format!(

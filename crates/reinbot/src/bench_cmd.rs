@@ -287,26 +287,34 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             let mut rows = Vec::new();
             if !json {
                 println!(
-                    "{:<6} {:>6} {:>16} {:>18} {:>16} {:>8}",
+                    "{:<6} {:>6} {:>16} {:>18} {:>16} {:>8} {:>10} {:>8} {:>6} {:>8}",
                     "preset",
                     "batch",
                     "trainable ViT",
                     "frozen, no cache",
                     "frozen, cached",
-                    "speedup"
+                    "speedup",
+                    "1-shard",
+                    "shards",
+                    "cores",
+                    "peak MiB"
                 );
             }
             for p in &presets {
                 let r = reinbot_train::bench::bench_train(&dataset, *p, batch, steps, &scratch)?;
                 if !json {
                     println!(
-                        "{:<6} {:>6} {:>16.2} {:>18.2} {:>16.2} {:>7.2}x",
+                        "{:<6} {:>6} {:>16.2} {:>18.2} {:>16.2} {:>7.2}x {:>10.2} {:>7.2}x {:>6.2} {:>8.0}",
                         r.preset,
                         r.batch,
                         r.samples_per_s_trainable_vit,
                         r.samples_per_s_frozen_uncached,
                         r.samples_per_s_frozen_cached,
-                        r.cache_speedup
+                        r.cache_speedup,
+                        r.samples_per_s_one_shard,
+                        r.shard_speedup,
+                        r.cores_busy,
+                        r.peak_rss_mib
                     );
                 }
                 rows.push(r);

@@ -28,6 +28,9 @@ pub struct ModelArgs {
     /// Data-parallel shards of the training step (one thread each); one shard is timed too.
     #[arg(long, default_value_t = 2)]
     shards: usize,
+    /// Windows per forward pass within a shard (gradients summed; bounds memory).
+    #[arg(long)]
+    micro_batch: Option<usize>,
     #[arg(long, default_value_t = 5)]
     train_steps: usize,
     #[arg(long, default_value_t = 10)]
@@ -189,6 +192,7 @@ pub fn run(args: ModelArgs) -> Result<()> {
             &cfg,
             args.batch,
             args.shards,
+            args.micro_batch,
             args.train_steps.max(1),
             args.infer_steps.max(1),
         )?;

@@ -87,6 +87,12 @@ pub struct TrainArgs {
     /// Windows per step.
     #[arg(long)]
     batch: Option<usize>,
+    /// Threads each step's batch is split over (data-parallel shards; default 2).
+    #[arg(long)]
+    shards: Option<usize>,
+    /// Windows per forward pass within a shard (gradients summed; bounds memory).
+    #[arg(long)]
+    micro_batch: Option<usize>,
     /// Peak learning rate (after warm-up, before the cosine decay).
     #[arg(long)]
     lr: Option<f64>,
@@ -202,6 +208,12 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
         if args.steps.is_none() {
             cfg.optim.max_steps = None;
         }
+    }
+    if let Some(s) = args.shards {
+        cfg.optim.shards = s.max(1);
+    }
+    if args.micro_batch.is_some() {
+        cfg.optim.micro_batch = args.micro_batch;
     }
     if let Some(b) = args.batch {
         cfg.optim.batch = b;
