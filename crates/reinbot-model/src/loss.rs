@@ -264,7 +264,7 @@ pub fn reinbot_loss_over(
             weight = weight * w.reshape([b, t, 1]);
         }
     }
-    let weighted = present.clone() * weight;
+    let weighted = present * weight;
 
     let arm_pred = out.actions.arm.clone().reshape([b, t, k, arm_dim]);
     let arm_err = smooth_l1(arm_pred, y.arm.clone(), loss.smooth_l1_beta).mean_dim(3);

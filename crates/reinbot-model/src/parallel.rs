@@ -1,14 +1,15 @@
 //! A data-parallel training step on the CPU: the batch split into shards, each shard's
-//! forward and backward on its own thread (a fork of the network, so that the shards' autodiff
-//! graphs are disjoint), the gradients summed.
+//! forward and backward on its own thread (on a copy of the network whose parameters are fresh
+//! autodiff leaves, so that the shards' graphs are disjoint), the gradients summed.
 //!
 //! Most of Burn's CPU kernels other than the matrix multiply run on one thread, so one
 //! forward/backward keeps ~1.1 cores busy; shards keep every core busy. Each shard divides its
 //! loss sums by the whole batch's counts ([`Denominators`]), so the shards' losses add up to
 //! the whole batch's loss and their gradients to its gradient: the same step as one thread,
 //! up to the order of float additions. A shard may run its part in micro-batches one after
-//! another ([`StepPlan::micro_batch`]) to bound the memory the graphs hold. Dropout masks are drawn from one stream per shard
-//! ([`crate::random::with_stream`]), so a run is reproducible for a given shard count.
+//! another ([`StepPlan::micro_batch`]) to bound the memory the graphs hold. Dropout masks are
+//! drawn from one stream per shard ([`crate::random::with_stream`]), so a run is reproducible
+//! for a given plan.
 
 use std::ops::Range;
 
@@ -57,13 +58,17 @@ pub fn shard_ranges(n: usize, shards: usize) -> Vec<Range<usize>> {
 }
 
 /// The most shards a step may use and still be the whole batch's step: advantage weights are
-/// standardised over the batch, which a shard cannot see.
+/// standardised over the batch, which a shard (or a micro-batch) cannot see.
 pub fn usable_shards(net: &ReinboT, shards: usize) -> usize {
-    if net.config().loss.advantage_beta > 0.0 {
+    if needs_whole_batch(net) {
         1
     } else {
         shards.max(1)
     }
+}
+
+fn needs_whole_batch(net: &ReinboT) -> bool {
+    net.config().loss.advantage_beta > 0.0
 }
 
 /// How a step's batch is spread: over `shards` threads at once, each running its part in
@@ -100,7 +105,8 @@ pub fn loss_and_gradients(
     let run = |net: &ReinboT, part: &TrainBatch, seed: u64| {
         with_stream(seed, || -> Result<_, ModelError> {
             let size = part.batch_size();
-            let pieces = size.div_ceil(plan.micro_batch.unwrap_or(size).max(1));
+            let micro = plan.micro_batch.filter(|_| !needs_whole_batch(net));
+            let pieces = size.div_ceil(micro.unwrap_or(size).max(1));
             let mut values: Vec<(&'static str, f32)> = Vec::new();
             let mut accumulator = GradientsAccumulator::<ReinboT>::new();
             for r in shard_ranges(size, pieces) {

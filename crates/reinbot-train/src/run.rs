@@ -3,8 +3,8 @@
 //! and exact resumption.
 //!
 //! Every random draw is a function of (seed, step): the window order of an epoch, the random
-//! shifts, the CVAE noise and Burn's dropout RNG (re-seeded each step). Resuming at step s
-//! therefore replays exactly what an uninterrupted run does from step s.
+//! shifts, the CVAE noise and the dropout masks (one stream per shard, seeded each step).
+//! Resuming at step s therefore replays exactly what an uninterrupted run does from step s.
 
 use std::collections::HashMap;
 use std::io::Write;
