@@ -92,9 +92,25 @@ impl Attention {
             let mb = mask.dims()[0];
             mask.reshape([mb, 1, nq, nk]).expand([b, h, nq, nk])
         });
-        let mixed = if q.device().is_autodiff() {
+        let mixed = self
+            .attend(q, k, v, mask)
+            .swap_dims(1, 2)
+            .reshape([b, nq, h * d]);
+        self.out.forward(mixed)
+    }
+
+    /// `softmax(q kᵀ / √d) v` per head, q, k, v [b, h, n, d], `mask` [b, h, nq, nk] true where
+    /// blocked.
+    fn attend(
+        &self,
+        q: Tensor<4>,
+        k: Tensor<4>,
+        v: Tensor<4>,
+        mask: Option<Tensor<4, Bool>>,
+    ) -> Tensor<4> {
+        if q.device().is_autodiff() {
             // Scaling q (n·d entries) instead of the scores (n² entries) saves a pass each way.
-            let q = q * (1.0 / (d as f64).sqrt());
+            let q = q * (1.0 / (self.head_dim as f64).sqrt());
             let mut scores = q.matmul(k.swap_dims(2, 3)); // [b, h, nq, nk]
             if let Some(mask) = mask {
                 scores = scores.mask_fill(mask, -1.0e9);
@@ -103,15 +119,12 @@ impl Attention {
         } else {
             // No gradient and no dropout: the backend's fused attention.
             attention(q, k, v, mask, None, AttentionModuleOptions::default())
-        };
-        let mixed = mixed.swap_dims(1, 2).reshape([b, nq, h * d]);
-        self.out.forward(mixed)
+        }
     }
 
     /// The GPT layout's attention with inputs and queries apart. Input tokens attend to input
-    /// tokens (`inputs_blocked` [batch or 1, n_in, n_in]); each query attends to the input
-    /// tokens (`queries_blocked` [batch or 1, nq, n_in]) and to itself (unless `self_blocked`
-    /// [batch, nq] says it is padding), never to another query: the full mask over
+    /// tokens (`masks.inputs`); each query attends to the input tokens (`masks.queries`) and to
+    /// itself (unless `masks.queries_padded` says it is padding), never to another query: the full mask over
     /// [inputs; queries] without the score columns that it blocks anyway. Returns the inputs'
     /// outputs (when `inputs_out`: a last layer has no reader of them) and the queries'.
     pub fn forward_split(
@@ -138,22 +151,7 @@ impl Attention {
         let inputs_out = inputs_out.then(|| {
             let q = split(self.query.forward(inputs), n_in);
             let mask = masks.inputs.as_ref().map(|m| expand(m, n_in));
-            let mixed = if q.device().is_autodiff() {
-                let mut scores = (q * scale).matmul(k_in.clone().swap_dims(2, 3));
-                if let Some(mask) = mask {
-                    scores = scores.mask_fill(mask, -1.0e9);
-                }
-                dropout(&self.dropout, softmax(scores, 3)).matmul(v_in.clone())
-            } else {
-                attention(
-                    q,
-                    k_in.clone(),
-                    v_in.clone(),
-                    mask,
-                    None,
-                    AttentionModuleOptions::default(),
-                )
-            };
+            let mixed = self.attend(q, k_in.clone(), v_in.clone(), mask);
             merge(mixed, n_in)
         });
 

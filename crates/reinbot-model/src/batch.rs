@@ -6,7 +6,7 @@ use burn::tensor::Distribution;
 use crate::ModelError;
 use crate::config::ModelConfig;
 use crate::cvae::ActionChunk;
-use crate::loss::{Losses, Targets, reinbot_loss};
+use crate::loss::{Denominators, Losses, Targets, reinbot_loss_over};
 use crate::model::{Observations, ReinboT, TrainOutput};
 use crate::text::{LanguageInput, words_batch};
 
@@ -112,6 +112,16 @@ impl ReinboT {
 
     /// Forward pass and loss of a training batch.
     pub fn loss(&self, batch: &TrainBatch) -> Result<(Losses, TrainOutput), ModelError> {
+        self.loss_over(batch, &Denominators::of(&batch.targets))
+    }
+
+    /// [`ReinboT::loss`] with each sum divided by `den` (the whole batch's counts when `batch`
+    /// is one piece of it).
+    pub fn loss_over(
+        &self,
+        batch: &TrainBatch,
+        den: &Denominators,
+    ) -> Result<(Losses, TrainOutput), ModelError> {
         let obs = self.observations(batch);
         let cfg = self.config();
         let value = cfg
@@ -119,7 +129,10 @@ impl ReinboT {
             .as_ref()
             .and_then(|r| batch.targets.value(r.conditioning));
         let out = self.forward(&obs, &batch.chunks(), value)?;
-        Ok((reinbot_loss(cfg, &cfg.loss, &out, &batch.targets), out))
+        Ok((
+            reinbot_loss_over(cfg, &cfg.loss, &out, &batch.targets, den),
+            out,
+        ))
     }
 }
 

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 
 use crate::ModelError;
 use crate::batch::{FrameInput, TrainBatch};
-use crate::loss::{Denominators, Targets, reinbot_loss_over};
+use crate::loss::{Denominators, Targets};
 use crate::model::ReinboT;
 use crate::random::with_stream;
 use crate::text::LanguageInput;
@@ -115,14 +115,7 @@ pub fn loss_and_gradients(
                 } else {
                     part.shard(r)
                 };
-                let obs = net.observations(&piece);
-                let cfg = net.config();
-                let value = cfg
-                    .rtg
-                    .as_ref()
-                    .and_then(|r| piece.targets.value(r.conditioning));
-                let out = net.forward(&obs, &piece.chunks(), value)?;
-                let losses = reinbot_loss_over(cfg, &cfg.loss, &out, &piece.targets, &den);
+                let (losses, _) = net.loss_over(&piece, &den)?;
                 add_values(&mut values, losses.values());
                 let grads = GradientsParams::from_grads(losses.total.backward(), net);
                 if pieces == 1 {
