@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use crate::ModelError;
 use crate::batch::{FrameInput, TrainBatch};
 use crate::loss::{Denominators, Targets};
-use crate::model::ReinboT;
+use crate::model::{Act, Observations, ReinboT};
 use crate::random::with_stream;
 use crate::text::LanguageInput;
 
@@ -169,6 +169,51 @@ fn add_values(sums: &mut Vec<(&'static str, f32)>, piece: Vec<(&'static str, f32
     } else {
         for ((_, sum), (_, v)) in sums.iter_mut().zip(piece) {
             *sum += v;
+        }
+    }
+}
+
+/// [`ReinboT::act`] for a batch of slots split into `shards` contiguous parts, each on its own
+/// thread (inference holds no autodiff graph, so the threads share the network). Acting rows are
+/// independent, so this is `act` on the whole batch up to the order of float additions in the
+/// matrix multiplies.
+pub fn act_in_shards(net: &ReinboT, obs: &Observations, shards: usize) -> Result<Act, ModelError> {
+    let n = obs.valid.dims()[0];
+    let ranges = shard_ranges(n, shards);
+    if ranges.len() <= 1 {
+        return net.act(obs);
+    }
+    let acts: Vec<Act> = ranges
+        .into_par_iter()
+        .map(|r| net.act(&obs.rows(&r)))
+        .collect::<Result<_, _>>()?;
+    let rtg = acts
+        .iter()
+        .map(|a| a.rtg.clone())
+        .collect::<Option<Vec<_>>>()
+        .map(|parts| Tensor::cat(parts, 0));
+    let (arm, gripper_open): (Vec<_>, Vec<_>) =
+        acts.into_iter().map(|a| (a.arm, a.gripper_open)).unzip();
+    Ok(Act {
+        arm: Tensor::cat(arm, 0),
+        gripper_open: Tensor::cat(gripper_open, 0),
+        rtg,
+    })
+}
+
+impl Observations {
+    /// The slots `r` of the batch (every tensor's first axis).
+    pub fn rows(&self, r: &Range<usize>) -> Observations {
+        Observations {
+            language: match &self.language {
+                LanguageInput::Words(w) => LanguageInput::Words(rows(w, r)),
+                LanguageInput::Features(f) => LanguageInput::Features(rows(f, r)),
+            },
+            state_arm: rows(&self.state_arm, r),
+            gripper_open: rows(&self.gripper_open, r),
+            scene: self.scene.as_ref().map(|s| rows(s, r)),
+            frames: self.frames.iter().map(|f| rows(f, r)).collect(),
+            valid: rows(&self.valid, r),
         }
     }
 }

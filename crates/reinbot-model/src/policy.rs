@@ -32,6 +32,9 @@ pub struct NetworkPolicy {
     pub net: ReinboT,
     pub processor: Processor,
     pub execution: ChunkExecution,
+    /// Threads a batched forward pass is split over (slots in contiguous parts; one core's
+    /// worth of Burn's kernels each). Default: one per core.
+    pub shards: usize,
     device: Device,
     slots: Vec<Option<Slot>>,
     rtg: Vec<f32>,
@@ -74,6 +77,7 @@ impl NetworkPolicy {
             net,
             processor,
             execution,
+            shards: rayon::current_num_threads(),
             device,
             slots: (0..slots).map(|_| None).collect(),
             rtg: Vec::new(),
@@ -263,7 +267,7 @@ impl NetworkPolicy {
                 .collect(),
             valid: Tensor::<1, Bool>::from_bool(TensorData::new(valid, [b * t]), d).reshape([b, t]),
         };
-        let act = self.net.act(&obs)?;
+        let act = crate::parallel::act_in_shards(&self.net, &obs, self.shards)?;
         let k = cfg.embodiment.chunk;
         let a = cfg.embodiment.action_arm_dim;
         let arm: Vec<f32> = act

@@ -1,12 +1,12 @@
 //! The speed paths compute what the plain paths compute: data-parallel shards give the whole
-//! batch's losses and gradients, and the fused attention of `act` gives the manual attention's
-//! actions.
+//! batch's losses and gradients, the fused attention of `act` gives the manual attention's
+//! actions, and acting in shards gives the whole batch's actions.
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use reinbot_model::model::Observations;
-use reinbot_model::parallel::{StepPlan, loss_and_gradients};
+use reinbot_model::parallel::{StepPlan, act_in_shards, loss_and_gradients};
 use reinbot_model::text::LanguageInput;
 use reinbot_model::{ModelConfig, synthetic_batch};
 
@@ -130,4 +130,35 @@ fn fused_attention_when_acting_gives_the_manual_attentions_actions() {
     );
     close(manual.gripper_open.inner(), fused.gripper_open, "gripper");
     close(manual.rtg.unwrap().inner(), fused.rtg.unwrap(), "rtg");
+}
+
+fn assert_close(a: Tensor<2>, b: Tensor<2>, what: &str) {
+    let a = a.into_data().try_to_vec::<f32>().unwrap();
+    let b = b.into_data().try_to_vec::<f32>().unwrap();
+    assert_eq!(a.len(), b.len(), "{what}: sizes differ");
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-5, "{what}: {x} vs {y}");
+    }
+}
+
+#[test]
+fn acting_in_shards_gives_the_whole_batchs_actions() {
+    let cfg = config();
+    let device = Device::flex();
+    device.seed(6);
+    let net = cfg.init(&device).unwrap();
+    // 5 slots over 2 and 3 threads: parts of unequal size; one padded step each.
+    let obs = net.observations(&synthetic_batch(&cfg, 5, 1, &device));
+    let whole = net.act(&obs).unwrap();
+    let [b, k, arm] = whole.arm.dims();
+    for shards in [2, 3] {
+        let split = act_in_shards(&net, &obs, shards).unwrap();
+        assert_close(
+            whole.arm.clone().reshape([b, k * arm]),
+            split.arm.reshape([b, k * arm]),
+            "arm",
+        );
+        assert_close(whole.gripper_open.clone(), split.gripper_open, "gripper");
+        assert_close(whole.rtg.clone().unwrap(), split.rtg.unwrap(), "rtg");
+    }
 }

@@ -45,22 +45,45 @@ fn gaussian_kernel() -> Vec<f64> {
     w.into_iter().map(|v| v / s).collect()
 }
 
-/// scipy's `reflect` boundary (half-sample symmetric: d c b a | a b c d | d c b a).
-fn reflect(i: i64, n: i64) -> usize {
-    if n == 1 {
-        return 0;
+/// The Gaussian filter's output at the pixels SSIM averages: the `(w - 2r)`×`(h - 2r)`
+/// interior, where `r` is the kernel's radius. scikit-image filters the whole plane (scipy's
+/// `reflect` border) and then crops `r` pixels from each side, so the border's outputs are never
+/// read, and the interior's inputs all lie inside the plane: no border rule is needed. Rows, then
+/// columns; each output accumulates its taps in kernel order, as `sum(k * v)` does, one tap at a
+/// time across a whole row so the loops vectorise.
+fn filter_interior(
+    plane: &[f64],
+    w: usize,
+    h: usize,
+    kernel: &[f64],
+    tmp: &mut Vec<f64>,
+    out: &mut Vec<f64>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { filter_interior_avx2(plane, w, h, kernel, tmp, out) };
     }
-    let period = 2 * n;
-    let mut m = i.rem_euclid(period);
-    if m >= n {
-        m = period - 1 - m;
-    }
-    m as usize
+    filter_interior_portable(plane, w, h, kernel, tmp, out)
 }
 
-/// Separable Gaussian filter of a `w`×`h` plane (rows, then columns, each through a padded
-/// line so the boundary rule costs nothing inside the loop).
-fn filter(
+/// [`filter_interior_portable`] compiled for AVX2: wider vectors, the same operations in the
+/// same order (Rust never fuses a multiply and an add), so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn filter_interior_avx2(
+    plane: &[f64],
+    w: usize,
+    h: usize,
+    kernel: &[f64],
+    tmp: &mut Vec<f64>,
+    out: &mut Vec<f64>,
+) {
+    filter_interior_portable(plane, w, h, kernel, tmp, out)
+}
+
+#[inline(always)]
+fn filter_interior_portable(
     plane: &[f64],
     w: usize,
     h: usize,
@@ -69,33 +92,28 @@ fn filter(
     out: &mut Vec<f64>,
 ) {
     let r = kernel.len() / 2;
-    let mut line = vec![0.0; w.max(h) + 2 * r];
+    let (iw, ih) = (w - 2 * r, h - 2 * r);
     tmp.clear();
-    tmp.resize(w * h, 0.0);
-    for y in 0..h {
-        for (i, v) in line.iter_mut().take(w + 2 * r).enumerate() {
-            *v = plane[y * w + reflect(i as i64 - r as i64, w as i64)];
-        }
-        for x in 0..w {
-            tmp[y * w + x] = kernel
-                .iter()
-                .zip(&line[x..x + kernel.len()])
-                .map(|(k, v)| k * v)
-                .sum();
-        }
+    tmp.resize(iw * h, 0.0);
+    for (row, acc) in plane.chunks_exact(w).zip(tmp.chunks_exact_mut(iw)) {
+        accumulate_taps(kernel, |j| &row[j..j + iw], acc);
     }
     out.clear();
-    out.resize(w * h, 0.0);
-    for x in 0..w {
-        for (i, v) in line.iter_mut().take(h + 2 * r).enumerate() {
-            *v = tmp[reflect(i as i64 - r as i64, h as i64) * w + x];
-        }
-        for y in 0..h {
-            out[y * w + x] = kernel
-                .iter()
-                .zip(&line[y..y + kernel.len()])
-                .map(|(k, v)| k * v)
-                .sum();
+    out.resize(iw * ih, 0.0);
+    for (y, acc) in out.chunks_exact_mut(iw).enumerate() {
+        accumulate_taps(kernel, |j| &tmp[(y + j) * iw..(y + j + 1) * iw], acc);
+    }
+}
+
+/// `acc[x] = Σ_j kernel[j] · line(j)[x]`, summed in the order of `j`.
+#[inline(always)]
+fn accumulate_taps<'a>(kernel: &[f64], line: impl Fn(usize) -> &'a [f64], acc: &mut [f64]) {
+    for (a, v) in acc.iter_mut().zip(line(0)) {
+        *a = kernel[0] * v;
+    }
+    for (j, k) in kernel.iter().enumerate().skip(1) {
+        for (a, v) in acc.iter_mut().zip(line(j)) {
+            *a += k * v;
         }
     }
 }
@@ -105,7 +123,7 @@ fn filter(
 pub struct SsimReference {
     w: usize,
     h: usize,
-    /// Per channel: plane, filtered plane, filtered squared plane.
+    /// Per channel: plane, filtered plane, filtered squared plane (interiors).
     channels: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>,
 }
 
@@ -126,16 +144,20 @@ impl SsimReference {
     pub fn new(img: &Image) -> Self {
         let (w, h) = (img.width as usize, img.height as usize);
         let kernel = gaussian_kernel();
-        let (mut tmp, mut u, mut uu) = (Vec::new(), Vec::new(), Vec::new());
-        let channels = planes(img)
-            .into_iter()
-            .map(|p| {
-                filter(&p, w, h, &kernel, &mut tmp, &mut u);
-                let sq: Vec<f64> = p.iter().map(|v| v * v).collect();
-                filter(&sq, w, h, &kernel, &mut tmp, &mut uu);
-                (p, u.clone(), uu.clone())
-            })
-            .collect();
+        let channels = if has_interior(w, h, &kernel) {
+            let (mut tmp, mut u, mut uu) = (Vec::new(), Vec::new(), Vec::new());
+            planes(img)
+                .into_iter()
+                .map(|p| {
+                    filter_interior(&p, w, h, &kernel, &mut tmp, &mut u);
+                    let sq: Vec<f64> = p.iter().map(|v| v * v).collect();
+                    filter_interior(&sq, w, h, &kernel, &mut tmp, &mut uu);
+                    (p, u.clone(), uu.clone())
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         Self { w, h, channels }
     }
 
@@ -146,45 +168,41 @@ impl SsimReference {
             "images differ in size"
         );
         let kernel = gaussian_kernel();
+        if !has_interior(self.w, self.h, &kernel) {
+            // No pixel lies a kernel radius inside the border: nothing to compare.
+            return 1.0;
+        }
         let (c1, c2) = ((K1 * 1.0).powi(2), (K2 * 1.0).powi(2));
         let (w, h) = (self.w, self.h);
         let (mut tmp, mut ux, mut uxx, mut uxy) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let pad = kernel.len() / 2;
+        let mut product = vec![0.0; w * h];
         let mut total = 0.0;
         for (pa, (pb, uy, uyy)) in planes(a).iter().zip(&self.channels) {
-            filter(pa, w, h, &kernel, &mut tmp, &mut ux);
-            filter(
-                &pa.iter().map(|v| v * v).collect::<Vec<_>>(),
-                w,
-                h,
-                &kernel,
-                &mut tmp,
-                &mut uxx,
-            );
-            filter(
-                &pa.iter().zip(pb).map(|(x, y)| x * y).collect::<Vec<_>>(),
-                w,
-                h,
-                &kernel,
-                &mut tmp,
-                &mut uxy,
-            );
-            let (mut sum, mut n) = (0.0, 0usize);
-            for y in pad..h.saturating_sub(pad) {
-                for x in pad..w.saturating_sub(pad) {
-                    let i = y * w + x;
-                    let vx = uxx[i] - ux[i] * ux[i];
-                    let vy = uyy[i] - uy[i] * uy[i];
-                    let vxy = uxy[i] - ux[i] * uy[i];
-                    sum += ((2.0 * ux[i] * uy[i] + c1) * (2.0 * vxy + c2))
-                        / ((ux[i] * ux[i] + uy[i] * uy[i] + c1) * (vx + vy + c2));
-                    n += 1;
-                }
+            filter_interior(pa, w, h, &kernel, &mut tmp, &mut ux);
+            for (p, x) in product.iter_mut().zip(pa) {
+                *p = x * x;
             }
-            total += if n == 0 { 1.0 } else { sum / n as f64 };
+            filter_interior(&product, w, h, &kernel, &mut tmp, &mut uxx);
+            for ((p, x), y) in product.iter_mut().zip(pa).zip(pb) {
+                *p = x * y;
+            }
+            filter_interior(&product, w, h, &kernel, &mut tmp, &mut uxy);
+            let mut sum = 0.0;
+            for i in 0..ux.len() {
+                let vx = uxx[i] - ux[i] * ux[i];
+                let vy = uyy[i] - uy[i] * uy[i];
+                let vxy = uxy[i] - ux[i] * uy[i];
+                sum += ((2.0 * ux[i] * uy[i] + c1) * (2.0 * vxy + c2))
+                    / ((ux[i] * ux[i] + uy[i] * uy[i] + c1) * (vx + vy + c2));
+            }
+            total += sum / ux.len() as f64;
         }
         total / 3.0
     }
+}
+
+fn has_interior(w: usize, h: usize, kernel: &[f64]) -> bool {
+    w > kernel.len() / 2 * 2 && h > kernel.len() / 2 * 2
 }
 
 /// SSIM of RGB images: the mean of the per-channel SSIMs (scikit-image's `channel_axis=-1`).
@@ -197,10 +215,50 @@ pub fn ssim(a: &Image, b: &Image) -> f64 {
 mod tests {
     use super::*;
 
+    /// The filter as scipy defines it: a 2-D sum over the whole plane with the `reflect` border.
+    fn filter_reference(plane: &[f64], w: usize, h: usize, k: &[f64]) -> Vec<f64> {
+        let r = (k.len() / 2) as i64;
+        let reflect = |i: i64, n: i64| {
+            let m = i.rem_euclid(2 * n);
+            (if m >= n { 2 * n - 1 - m } else { m }) as usize
+        };
+        let mut out = vec![0.0; w * h];
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let mut acc = 0.0;
+                for (j, kj) in k.iter().enumerate() {
+                    for (i, ki) in k.iter().enumerate() {
+                        let (sx, sy) = (
+                            reflect(x + i as i64 - r, w as i64),
+                            reflect(y + j as i64 - r, h as i64),
+                        );
+                        acc += kj * ki * plane[sy * w + sx];
+                    }
+                }
+                out[y as usize * w + x as usize] = acc;
+            }
+        }
+        out
+    }
+
     #[test]
-    fn reflect_is_half_sample_symmetric() {
-        let idx: Vec<usize> = (-3..7).map(|i| reflect(i, 4)).collect();
-        assert_eq!(idx, vec![2, 1, 0, 0, 1, 2, 3, 3, 2, 1]);
+    fn the_interior_filter_is_scipys_filter_cropped() {
+        let (w, h) = (23, 17);
+        let plane: Vec<f64> = (0..w * h)
+            .map(|i| ((i * 37 % 101) as f64) / 100.0)
+            .collect();
+        let k = gaussian_kernel();
+        let (mut tmp, mut got) = (Vec::new(), Vec::new());
+        filter_interior(&plane, w, h, &k, &mut tmp, &mut got);
+        let full = filter_reference(&plane, w, h, &k);
+        let r = k.len() / 2;
+        assert_eq!(got.len(), (w - 2 * r) * (h - 2 * r));
+        for y in r..h - r {
+            for x in r..w - r {
+                let (a, b) = (got[(y - r) * (w - 2 * r) + x - r], full[y * w + x]);
+                assert!((a - b).abs() < 1e-12, "({x}, {y}): {a} vs {b}");
+            }
+        }
     }
 
     #[test]
