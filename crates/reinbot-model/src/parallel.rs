@@ -201,14 +201,21 @@ pub fn act_in_shards(net: &ReinboT, obs: &Observations, shards: usize) -> Result
     })
 }
 
+impl LanguageInput {
+    /// The batch rows `r` (word ids or sentence features).
+    pub fn rows(&self, r: &Range<usize>) -> LanguageInput {
+        match self {
+            LanguageInput::Words(w) => LanguageInput::Words(rows(w, r)),
+            LanguageInput::Features(f) => LanguageInput::Features(rows(f, r)),
+        }
+    }
+}
+
 impl Observations {
     /// The slots `r` of the batch (every tensor's first axis).
     pub fn rows(&self, r: &Range<usize>) -> Observations {
         Observations {
-            language: match &self.language {
-                LanguageInput::Words(w) => LanguageInput::Words(rows(w, r)),
-                LanguageInput::Features(f) => LanguageInput::Features(rows(f, r)),
-            },
+            language: self.language.rows(r),
             state_arm: rows(&self.state_arm, r),
             gripper_open: rows(&self.gripper_open, r),
             scene: self.scene.as_ref().map(|s| rows(s, r)),
@@ -229,10 +236,7 @@ impl TrainBatch {
         let steps = (r.start * t)..(r.end * t);
         let y = &self.targets;
         TrainBatch {
-            language: match &self.language {
-                LanguageInput::Words(w) => LanguageInput::Words(rows(w, &r)),
-                LanguageInput::Features(f) => LanguageInput::Features(rows(f, &r)),
-            },
+            language: self.language.rows(&r),
             state_arm: rows(&self.state_arm, &r),
             gripper_open: rows(&self.gripper_open, &r),
             scene: self.scene.as_ref().map(|s| rows(s, &r)),

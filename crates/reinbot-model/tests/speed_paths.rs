@@ -114,22 +114,14 @@ fn fused_attention_when_acting_gives_the_manual_attentions_actions() {
         valid: obs.valid.clone().inner(),
     };
     let fused = net.valid().act(&plain_obs).unwrap();
-    let close = |a: Tensor<2>, b: Tensor<2>, what: &str| {
-        let a = a.into_data().try_to_vec::<f32>().unwrap();
-        let b = b.into_data().try_to_vec::<f32>().unwrap();
-        assert_eq!(a.len(), b.len());
-        for (x, y) in a.iter().zip(&b) {
-            assert!((x - y).abs() <= 1e-5, "{what}: {x} vs {y}");
-        }
-    };
     let [b, k, arm] = manual.arm.dims();
-    close(
+    assert_close(
         manual.arm.inner().reshape([b, k * arm]),
         fused.arm.reshape([b, k * arm]),
         "arm",
     );
-    close(manual.gripper_open.inner(), fused.gripper_open, "gripper");
-    close(manual.rtg.unwrap().inner(), fused.rtg.unwrap(), "rtg");
+    assert_close(manual.gripper_open.inner(), fused.gripper_open, "gripper");
+    assert_close(manual.rtg.unwrap().inner(), fused.rtg.unwrap(), "rtg");
 }
 
 fn assert_close(a: Tensor<2>, b: Tensor<2>, what: &str) {

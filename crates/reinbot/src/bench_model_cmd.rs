@@ -3,9 +3,8 @@
 //! the same command, with the speed ratio.
 
 use std::path::PathBuf;
-use std::process::Command;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
 use reinbot_core::Preset;
 use reinbot_model::ModelConfig;
@@ -77,37 +76,33 @@ struct TorchBest {
 }
 
 fn run_twin(args: &ModelArgs, preset: Preset, threads: usize) -> Result<TorchBest> {
-    if !args.twin.exists() {
-        bail!(
-            "--compare-torch: no twin at {} (run from the repository root or pass --twin)",
-            args.twin.display()
-        );
-    }
+    let twin = crate::python_peer::Peer {
+        flag: "--compare-torch",
+        name: "PyTorch twin",
+        script_flag: "--twin",
+        setup: "bench/torch_twin/setup.sh",
+    };
     let mut best: Option<TorchBest> = None;
     for attention in ["sdpa", "manual"] {
-        let out = Command::new(&args.python)
-            .arg(&args.twin)
-            .args(["--json", "--preset", preset.name(), "--attn", attention])
-            .args(["--batch", &args.batch.to_string()])
-            .args(["--train-steps", &args.train_steps.max(1).to_string()])
-            .args(["--infer-steps", &args.infer_steps.max(1).to_string()])
-            .args(["--threads", &threads.to_string()])
-            .output()
-            .with_context(|| {
-                format!(
-                    "--compare-torch: could not run {} (make it with bench/torch_twin/setup.sh or pass --python)",
-                    args.python.display()
-                )
-            })?;
-        if !out.status.success() {
-            bail!(
-                "the PyTorch twin failed ({}): {}",
-                out.status,
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        let report: TorchReport = serde_json::from_slice(&out.stdout)
-            .context("the PyTorch twin's output is not the JSON report it should print")?;
+        let report: TorchReport = twin.run(
+            &args.python,
+            &args.twin,
+            &[
+                "--json".into(),
+                "--preset".into(),
+                preset.name().into(),
+                "--attn".into(),
+                attention.into(),
+                "--batch".into(),
+                args.batch.to_string(),
+                "--train-steps".into(),
+                args.train_steps.max(1).to_string(),
+                "--infer-steps".into(),
+                args.infer_steps.max(1).to_string(),
+                "--threads".into(),
+                threads.to_string(),
+            ],
+        )?;
         let row = report
             .results
             .into_iter()

@@ -5,6 +5,7 @@ mod bench_model_cmd;
 mod data_cmd;
 mod eval_cmd;
 mod model_cmd;
+mod python_peer;
 mod reward_cmd;
 mod serve_cmd;
 mod sim_cmd;

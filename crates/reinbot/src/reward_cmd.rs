@@ -347,32 +347,24 @@ struct ReferenceReport {
 }
 
 fn run_reference(args: &RewardBenchArgs) -> Result<ReferenceReport> {
-    anyhow::ensure!(
-        args.reference.exists(),
-        "--compare-python: no reference script at {} (run from the repository root or pass --reference)",
-        args.reference.display()
-    );
-    let out = std::process::Command::new(&args.python)
-        .arg(&args.reference)
-        .arg(&args.dir)
-        .args(["--episodes", &args.episodes.to_string()])
-        .args(["--repeats", &args.repeats.max(1).to_string()])
-        .arg("--json")
-        .output()
-        .with_context(|| {
-            format!(
-                "--compare-python: could not run {} (make it with bench/reward_reference/setup.sh or pass --python)",
-                args.python.display()
-            )
-        })?;
-    anyhow::ensure!(
-        out.status.success(),
-        "the Python reference failed ({}): {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout)
-        .context("the Python reference's output is not the JSON report it should print")
+    crate::python_peer::Peer {
+        flag: "--compare-python",
+        name: "Python reference",
+        script_flag: "--reference",
+        setup: "bench/reward_reference/setup.sh",
+    }
+    .run(
+        &args.python,
+        &args.reference,
+        &[
+            args.dir.display().to_string(),
+            "--episodes".into(),
+            args.episodes.to_string(),
+            "--repeats".into(),
+            args.repeats.max(1).to_string(),
+            "--json".into(),
+        ],
+    )
 }
 
 fn bench_cmd(args: &RewardBenchArgs) -> Result<()> {
