@@ -7,6 +7,8 @@ use burn::tensor::activation::softmax;
 use burn::tensor::module::attention;
 use burn::tensor::ops::AttentionModuleOptions;
 
+use crate::attention_kernel::{self, AttentionOperands, OwnKeys};
+use crate::parallel::{on_row_halves, token_rows};
 use crate::random::dropout;
 
 /// The masks of [`Attention::forward_split`], true where attention is blocked.
@@ -18,6 +20,78 @@ pub struct SplitMasks {
     pub queries: Tensor<3, Bool>,
     /// [batch, nq]: queries at padded steps, whose own key is blocked too.
     pub queries_padded: Option<Tensor<2, Bool>>,
+    /// The same masks in host memory, read back once per forward pass for the host kernel.
+    host: std::sync::OnceLock<HostMasks>,
+}
+
+#[derive(Debug, Clone)]
+struct HostMasks {
+    inputs: Option<Vec<bool>>,
+    queries: Vec<bool>,
+    queries_padded: Option<Vec<bool>>,
+}
+
+impl SplitMasks {
+    pub fn new(
+        inputs: Option<Tensor<3, Bool>>,
+        queries: Tensor<3, Bool>,
+        queries_padded: Option<Tensor<2, Bool>>,
+    ) -> Self {
+        Self {
+            inputs,
+            queries,
+            queries_padded,
+            host: std::sync::OnceLock::new(),
+        }
+    }
+
+    fn host(&self) -> &HostMasks {
+        self.host.get_or_init(|| HostMasks {
+            inputs: self.inputs.clone().map(host_bools),
+            queries: host_bools(self.queries.clone()),
+            queries_padded: self.queries_padded.clone().map(host_bools),
+        })
+    }
+}
+
+/// Whether a forward pass runs [`attention_kernel`]: no gradient, f32 on the CPU backend
+/// (elsewhere the backend's own kernels stay on the device).
+fn runs_host_kernel(x: &Tensor<3>) -> bool {
+    let device = x.device();
+    !device.is_autodiff() && device == Device::flex() && x.dtype() == burn::tensor::DType::F32
+}
+
+/// Keys and values of `n` tokens, [b, n, heads · head_dim] each, in host memory.
+struct HostKeys {
+    n: usize,
+    keys: TensorData,
+    values: TensorData,
+}
+
+impl HostKeys {
+    fn new(keys: Tensor<3>, values: Tensor<3>) -> Self {
+        Self {
+            n: keys.dims()[1],
+            keys: keys.into_data(),
+            values: values.into_data(),
+        }
+    }
+}
+
+fn slice(x: &TensorData) -> &[f32] {
+    x.as_slice::<f32>()
+        .expect("the dtype is f32, checked by runs_host_kernel")
+}
+
+fn host_bools<const D: usize>(x: Tensor<D, Bool>) -> Vec<bool> {
+    let data = x.into_data();
+    if let Ok(v) = data.as_slice::<bool>() {
+        return v.to_vec();
+    }
+    if let Ok(v) = data.as_slice::<u8>() {
+        return v.iter().map(|&b| b != 0).collect();
+    }
+    data.iter::<bool>().collect()
 }
 
 #[derive(Config, Debug)]
@@ -84,6 +158,14 @@ impl Attention {
         let [b, nq, _] = queries.dims();
         let nk = context.dims()[1];
         let (h, d) = (self.heads, self.head_dim);
+        if runs_host_kernel(&queries) {
+            let kv = self.host_keys(context);
+            let blocked = blocked.map(host_bools);
+            let q = self.query.forward(queries);
+            return self
+                .out
+                .forward(self.host_attention(q, &kv, blocked.as_deref(), None));
+        }
         let split = |x: Tensor<3>, n: usize| x.reshape([b, n, h, d]).swap_dims(1, 2); // [b, h, n, d]
         let q = split(self.query.forward(queries), nq);
         let k = split(self.key.forward(context.clone()), nk);
@@ -97,6 +179,44 @@ impl Attention {
             .swap_dims(1, 2)
             .reshape([b, nq, h * d]);
         self.out.forward(mixed)
+    }
+
+    /// [`attention_kernel::attention`] on rows `q` [b, nq, h·d], `k`, `v` [b, nk, h·d] (read
+    /// back to the host) with `blocked` [1 or b, nq, nk] and each query's own key and value, if
+    /// given, with the queries whose own key is blocked ([b, nq]). Returns [b, nq, h·d].
+    fn host_attention(
+        &self,
+        q: Tensor<3>,
+        kv: &HostKeys,
+        blocked: Option<&[bool]>,
+        own: Option<(&HostKeys, Option<&[bool]>)>,
+    ) -> Tensor<3> {
+        let [b, nq, width] = q.dims();
+        let device = q.device();
+        let q = q.into_data();
+        let out = attention_kernel::attention(&AttentionOperands {
+            batch: b,
+            heads: self.heads,
+            head_dim: self.head_dim,
+            queries: slice(&q),
+            nq,
+            keys: slice(&kv.keys),
+            values: slice(&kv.values),
+            nk: kv.n,
+            blocked,
+            own: own.map(|(own, padded)| OwnKeys {
+                keys: slice(&own.keys),
+                values: slice(&own.values),
+                blocked: padded,
+            }),
+            scale: 1.0 / (self.head_dim as f32).sqrt(),
+        });
+        Tensor::from_data(TensorData::new(out, [b, nq, width]), &device)
+    }
+
+    /// The keys and values of `x` [b, n, width], in host memory.
+    fn host_keys(&self, x: Tensor<3>) -> HostKeys {
+        HostKeys::new(self.key.forward(x.clone()), self.value.forward(x))
     }
 
     /// `softmax(q kᵀ / √d) v` per head, q, k, v [b, h, n, d], `mask` [b, h, nq, nk] true where
@@ -117,7 +237,8 @@ impl Attention {
             }
             dropout(&self.dropout, softmax(scores, 3)).matmul(v)
         } else {
-            // No gradient and no dropout: the backend's fused attention.
+            // No gradient and no dropout off the CPU backend (the CPU runs
+            // `attention_kernel`): the backend's fused attention.
             attention(q, k, v, mask, None, AttentionModuleOptions::default())
         }
     }
@@ -134,6 +255,9 @@ impl Attention {
         masks: &SplitMasks,
         inputs_out: bool,
     ) -> (Option<Tensor<3>>, Tensor<3>) {
+        if runs_host_kernel(&inputs) {
+            return self.forward_split_host(inputs, queries, masks, inputs_out);
+        }
         let [b, n_in, _] = inputs.dims();
         let nq = queries.dims()[1];
         let (h, d) = (self.heads, self.head_dim);
@@ -175,5 +299,50 @@ impl Attention {
         let on_self = weights.slice([0..b, 0..h, 0..nq, n_in..n_in + 1]);
         let mixed = on_inputs.matmul(v_in) + on_self * v_q;
         (inputs_out, merge(mixed, nq))
+    }
+
+    /// [`Attention::forward_split`] through [`attention_kernel`]: the queries read the inputs'
+    /// keys and their own.
+    fn forward_split_host(
+        &self,
+        inputs: Tensor<3>,
+        queries: Tensor<3>,
+        masks: &SplitMasks,
+        inputs_out: bool,
+    ) -> (Option<Tensor<3>>, Tensor<3>) {
+        let host = masks.host();
+        // Projections and the output layer are row-wise: two halves on two threads.
+        let (kv_in, q_in) = if inputs_out {
+            let [k, v, q] = on_row_halves(&inputs, |r| {
+                let x = token_rows(&inputs, r);
+                [
+                    self.key.forward(x.clone()),
+                    self.value.forward(x.clone()),
+                    self.query.forward(x),
+                ]
+            });
+            (HostKeys::new(k, v), Some(q))
+        } else {
+            // A last layer: nothing reads the inputs' outputs, so no input queries.
+            let [k, v] = on_row_halves(&inputs, |r| {
+                let x = token_rows(&inputs, r);
+                [self.key.forward(x.clone()), self.value.forward(x)]
+            });
+            (HostKeys::new(k, v), None)
+        };
+        let inputs_out = q_in.map(|q| {
+            let mixed = self.host_attention(q, &kv_in, host.inputs.as_deref(), None);
+            let [out] = on_row_halves(&mixed, |r| [self.out.forward(token_rows(&mixed, r))]);
+            out
+        });
+        let own = self.host_keys(queries.clone());
+        let q = self.query.forward(queries);
+        let mixed = self.host_attention(
+            q,
+            &kv_in,
+            Some(&host.queries),
+            Some((&own, host.queries_padded.as_deref())),
+        );
+        (inputs_out, self.out.forward(mixed))
     }
 }

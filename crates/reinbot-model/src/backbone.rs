@@ -169,24 +169,20 @@ fn split_masks(
     let query_step = steps.reshape([t, 1, 1, 1]).expand([t, pq, t, p_in]);
     let future = key_step.greater(query_step).reshape([1, nq, n_in]);
     match valid {
-        None => SplitMasks {
-            inputs: Some(causal),
-            queries: future,
-            queries_padded: None,
-        },
+        None => SplitMasks::new(Some(causal), future, None),
         Some(v) => {
             let padded_inputs = pad_keys(&v, p_in).reshape([b, 1, n_in]);
-            SplitMasks {
-                inputs: Some(
+            SplitMasks::new(
+                Some(
                     causal
                         .expand([b, n_in, n_in])
                         .bool_or(padded_inputs.clone().expand([b, n_in, n_in])),
                 ),
-                queries: future
+                future
                     .expand([b, nq, n_in])
                     .bool_or(padded_inputs.expand([b, nq, n_in])),
-                queries_padded: Some(pad_keys(&v, pq)),
-            }
+                Some(pad_keys(&v, pq)),
+            )
         }
     }
 }

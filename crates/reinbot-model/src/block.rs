@@ -7,6 +7,7 @@ use burn::tensor::activation::{gelu, relu};
 use serde::{Deserialize, Serialize};
 
 use crate::attention::{Attention, AttentionConfig, SplitMasks};
+use crate::parallel::{on_row_halves, token_rows};
 use crate::random::dropout;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -108,7 +109,13 @@ impl Block {
             x + dropout(&self.dropout, h)
         };
         (
-            attn_in.map(|a| residual(inputs, a)),
+            // Row-wise: two halves on two threads when acting.
+            attn_in.map(|a| {
+                let [out] = on_row_halves(&inputs, |r| {
+                    [residual(token_rows(&inputs, r.clone()), token_rows(&a, r))]
+                });
+                out
+            }),
             residual(queries, attn_q),
         )
     }

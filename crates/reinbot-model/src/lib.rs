@@ -6,7 +6,9 @@
 //! decoder, the future-image decoder, the loss, checkpoints, and MiniLM for real pretrained
 //! text features, and the network at test time ([`policy`]).
 
+pub mod allocator;
 pub mod attention;
+pub mod attention_kernel;
 pub mod backbone;
 pub mod batch;
 pub mod bench;

@@ -1,5 +1,5 @@
 //! The speed paths compute what the plain paths compute: data-parallel shards give the whole
-//! batch's losses and gradients, the fused attention of `act` gives the manual attention's
+//! batch's losses and gradients, the host attention kernel of `act` gives the manual attention's
 //! actions, and acting in shards gives the whole batch's actions.
 
 use burn::module::{Module, ModuleVisitor, Param};
@@ -92,7 +92,7 @@ fn shards_and_micro_batches_sum_to_the_whole_batchs_losses_and_gradients() {
 }
 
 #[test]
-fn fused_attention_when_acting_gives_the_manual_attentions_actions() {
+fn the_host_attention_kernel_when_acting_gives_the_manual_attentions_actions() {
     let cfg = config();
     let device = Device::flex().autodiff();
     device.seed(5);
@@ -101,7 +101,7 @@ fn fused_attention_when_acting_gives_the_manual_attentions_actions() {
     let obs = net.observations(&batch);
     // On the autodiff device every attention takes the manual path (scores, mask, softmax)...
     let manual = net.act(&obs).unwrap();
-    // ...on the plain backend the fused kernel, on the same observations.
+    // ...on the plain backend the host kernel (`attention_kernel`), on the same observations.
     let plain_obs = Observations {
         language: match &obs.language {
             LanguageInput::Words(w) => LanguageInput::Words(w.clone().inner()),

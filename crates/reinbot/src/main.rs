@@ -80,6 +80,7 @@ fn default_sigpipe(command: &Command) {
 
 fn main() -> anyhow::Result<()> {
     use std::io::IsTerminal;
+    reinbot_model::allocator::keep_tensor_buffers();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
