@@ -278,9 +278,14 @@ mod tests {
     }
 }
 
-/// Tokens `r` (axis 1) of `x` [b, n, w].
+/// Tokens `r` (axis 1) of `x` [b, n, w]; all of them is `x` itself, so that a training graph
+/// gets no slice node (another node would change the order in which autodiff sums the
+/// gradients of a tensor read in several places).
 pub fn token_rows(x: &Tensor<3>, r: Range<usize>) -> Tensor<3> {
-    let [b, _, w] = x.dims();
+    let [b, n, w] = x.dims();
+    if r == (0..n) {
+        return x.clone();
+    }
     x.clone().slice([0..b, r, 0..w])
 }
 
