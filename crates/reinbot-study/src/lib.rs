@@ -108,7 +108,7 @@ pub struct StudyConfig {
 
 impl Default for StudyConfig {
     /// `reinbot demo`'s settings: the tiny network from proprioception and language, trained
-    /// long enough to act (on 2 cores the whole demo takes about 7 minutes after the build).
+    /// long enough to act (on 2 cores the whole demo takes about 4 minutes after the build).
     fn default() -> Self {
         Self {
             recipe: "demo".into(),

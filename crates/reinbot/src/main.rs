@@ -47,7 +47,7 @@ enum Command {
     Plot(train_cmd::PlotArgs),
     /// The whole pipeline on the built-in simulator: collect mixed-quality data, reward it,
     /// train ReinboT and GR-1 on it (tiny, proprio + language), evaluate both on 50 CALVIN
-    /// chains, print the comparison (about 7 minutes on 2 cores; writes runs/demo/).
+    /// chains, print the comparison (about 4 minutes on 2 cores after the build; writes runs/demo/).
     Demo(study::StudyArgs),
     /// Evaluate a policy on CALVIN-protocol chains in the built-in simulator.
     Eval(eval_cmd::EvalArgs),
