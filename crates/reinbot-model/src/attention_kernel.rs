@@ -110,6 +110,12 @@ impl KeySpans {
     fn of(ops: &AttentionOperands) -> Self {
         let (nq, nk) = (ops.nq, ops.nk);
         let blocks = nq.div_ceil(ROW_BLOCK);
+        if nk == 0 {
+            // No keys to read: only a query's own key, if any.
+            return Self {
+                spans: vec![vec![(0, 0); blocks]],
+            };
+        }
         let Some(blocked) = ops.blocked else {
             return Self {
                 spans: vec![vec![(0, nk); blocks]],
@@ -161,8 +167,9 @@ fn one_head(
     let (nq, nk, d) = (ops.nq, ops.nk, ops.head_dim);
     let width = ops.heads * d;
     let q = &ops.queries[bi * nq * width + hi * d..];
-    let k = &ops.keys[bi * nk * width + hi * d..];
-    let v = &ops.values[bi * nk * width + hi * d..];
+    // Without keys (nk = 0) there is nothing to slice: empty views, never read.
+    let k = ops.keys.get(bi * nk * width + hi * d..).unwrap_or(&[]);
+    let v = ops.values.get(bi * nk * width + hi * d..).unwrap_or(&[]);
     let own = ops.own.as_ref().map(|own| {
         (
             &own.keys[bi * nq * width + hi * d..],
@@ -361,7 +368,7 @@ fn sum_of(x: &[f32]) -> f32 {
 /// polynomial for e^r), without branches so that a loop over it vectorises. Arguments below
 /// -87 give e^-87 (a weight below 1e-37, never a whole row's).
 #[inline(always)]
-pub fn exp(x: f32) -> f32 {
+fn exp(x: f32) -> f32 {
     // 1.5 · 2^23: adding it rounds to an integer, which then sits in the low mantissa bits.
     const ROUND: f32 = 12_582_912.0;
     let x = x.clamp(-87.0, 88.0);
@@ -451,6 +458,34 @@ mod tests {
                 (state as f32 / u32::MAX as f32) * 4.0 - 2.0
             })
             .collect()
+    }
+
+    #[test]
+    fn without_keys_a_query_reads_its_own_value_or_nothing() {
+        let (q, own_v) = (values(2 * 8, 7), values(2 * 8, 8));
+        for (padded, want) in [(false, own_v.clone()), (true, vec![0.0; 16])] {
+            let padded = [padded, false];
+            let ops = AttentionOperands {
+                batch: 1,
+                heads: 2,
+                head_dim: 4,
+                queries: &q,
+                nq: 2,
+                keys: &[],
+                values: &[],
+                nk: 0,
+                blocked: Some(&[]),
+                own: Some(OwnKeys {
+                    keys: &q,
+                    values: &own_v,
+                    blocked: Some(&padded),
+                }),
+                scale: 0.5,
+            };
+            let got = attention(&ops);
+            assert_eq!(&got[..8], &want[..8]);
+            assert_eq!(&got[8..], &own_v[8..]);
+        }
     }
 
     #[test]
