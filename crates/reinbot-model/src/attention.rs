@@ -311,7 +311,9 @@ impl Attention {
         inputs_out: bool,
     ) -> (Option<Tensor<3>>, Tensor<3>) {
         let host = masks.host();
-        // Projections and the output layer are row-wise: two halves on two threads.
+        // Projections and the output layer are row-wise: two halves on two threads. k, v and q
+        // of the inputs go through one join, not a join for k, v and another for q: the second
+        // join and its concatenation cost ~8% of a `small` act when tried.
         let (kv_in, q_in) = if inputs_out {
             let [k, v, q] = on_row_halves(&inputs, |r| {
                 let x = token_rows(&inputs, r);
