@@ -401,6 +401,33 @@ vocabulary! {
     }
 }
 
+vocabulary! {
+    /// How the cameras of a video-backed dataset are compressed (LeRobot v3's `video.codec`).
+    "video codec", pub enum VideoCodec {
+        Av1 = "av1": "AV1 with SVT-AV1, LeRobot's default (smallest files)",
+        H264 = "h264": "H.264 with x264 (plays in every browser and viewer)",
+    }
+}
+
+impl VideoCodec {
+    /// The ffmpeg encoder that writes it.
+    pub const fn ffmpeg_encoder(self) -> &'static str {
+        match self {
+            VideoCodec::Av1 => "libsvtav1",
+            VideoCodec::H264 => "libx264",
+        }
+    }
+
+    /// The encoder's speed preset: SVT-AV1's fastest (12, as LeRobot records it), x264's
+    /// default.
+    pub const fn ffmpeg_preset(self) -> &'static str {
+        match self {
+            VideoCodec::Av1 => "12",
+            VideoCodec::H264 => "medium",
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

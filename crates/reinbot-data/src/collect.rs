@@ -719,18 +719,20 @@ pub fn collect(
     overwrite: bool,
     tick: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CollectSummary, DataError> {
-    collect_shard(recipe, Shard::WHOLE, out, workers, overwrite, tick)
+    collect_shard(recipe, Shard::WHOLE, out, workers, overwrite, None, tick)
 }
 
 /// [`collect`] for one part of the recipe's jobs (an episode each, or a chain's episodes):
 /// every job keeps the seed it has in the unsharded run, so merging the parts in order
-/// (`reinbot dataset merge`) gives the unsharded dataset.
+/// (`reinbot dataset merge`) gives the unsharded dataset. With `video`, the cameras are stored
+/// as MP4 files encoded that way instead of PNG frames.
 pub fn collect_shard(
     recipe: &Recipe,
     shard: Shard,
     out: &Path,
     workers: usize,
     overwrite: bool,
+    video: Option<crate::video::VideoOptions>,
     tick: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CollectSummary, DataError> {
     let all = recipe.jobs()?;
@@ -757,6 +759,7 @@ pub fn collect_shard(
         WriterOptions {
             fps,
             overwrite,
+            video,
             ..Default::default()
         },
     )?;

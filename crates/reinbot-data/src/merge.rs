@@ -1,15 +1,18 @@
 //! `reinbot dataset merge`: several datasets as one, e.g. annotated demos collected from a
 //! recipe and the rollouts of a policy. Episodes keep their order (the inputs' in turn), their
 //! instructions and their reinbot metadata; the writer rebuilds the indices, the task table
-//! and the statistics.
+//! and the statistics. `reinbot dataset convert`: one dataset with its cameras stored the
+//! other way (PNG frames or MP4 video).
 
 use std::path::{Path, PathBuf};
 
 use crate::DataError;
 use crate::lerobot::{DatasetWriter, LeRobotDataset, WriteSummary, WriterOptions};
+use crate::video::VideoOptions;
 
 /// Writes every episode of `inputs`, in order, to a new dataset at `out` (atomically). The
-/// inputs must share their frame rate; `tick(done, total)` reports episodes.
+/// inputs must share their frame rate; `tick(done, total)` reports episodes. Cameras are stored
+/// as the first input stores them; video files in that codec are linked, not encoded again.
 pub fn merge(
     inputs: &[PathBuf],
     out: &Path,
@@ -45,12 +48,56 @@ pub fn merge(
     let mut done = 0;
     for ds in &datasets {
         for i in 0..ds.num_episodes() {
-            writer.add(&ds.read_episode(i)?)?;
+            writer.add_from(&ds.read_episode(i)?, ds, i)?;
             done += 1;
             tick(done, total);
         }
     }
     writer.finish()
+}
+
+/// Rewrites `input` to `out` (atomically) with its cameras as `video` encodes them, or as PNG
+/// frames in the parquet when `video` is `None`; everything else is kept as it is.
+pub fn convert(
+    input: &Path,
+    out: &Path,
+    video: Option<VideoOptions>,
+    overwrite: bool,
+    tick: &dyn Fn(usize, usize),
+) -> Result<WriteSummary, DataError> {
+    if same_file(input, out) {
+        return Err(DataError::Invalid(format!(
+            "{}: cannot convert a dataset into itself (give another --out)",
+            input.display()
+        )));
+    }
+    let ds = LeRobotDataset::open(input)?;
+    let opts = WriterOptions {
+        video,
+        ..WriterOptions::like(&ds, overwrite)
+    };
+    let mut writer = DatasetWriter::create(out, opts)?;
+    let total = ds.num_episodes();
+    for i in 0..total {
+        writer.add(&ds.read_episode(i)?)?;
+        tick(i + 1, total);
+    }
+    writer.finish()
+}
+
+/// Bytes of every file under `dir`.
+pub fn dir_bytes(dir: &Path) -> Result<u64, DataError> {
+    let mut total = 0;
+    for entry in std::fs::read_dir(dir).map_err(crate::open_error(dir))? {
+        let entry = entry.map_err(crate::io_error(dir))?;
+        let meta = entry.metadata().map_err(crate::io_error(&entry.path()))?;
+        total += if meta.is_dir() {
+            dir_bytes(&entry.path())?
+        } else {
+            meta.len()
+        };
+    }
+    Ok(total)
 }
 
 /// Whether two paths name the same existing file or directory.

@@ -36,6 +36,8 @@ pub struct RolloutConfig {
     /// Environments stepped together.
     pub envs: usize,
     pub progress: bool,
+    /// Store the cameras as MP4 encoded this way (else PNG frames in the parquet).
+    pub video: Option<reinbot_data::video::VideoOptions>,
 }
 
 impl Default for RolloutConfig {
@@ -49,6 +51,7 @@ impl Default for RolloutConfig {
             ep_len: 240,
             envs: 10,
             progress: false,
+            video: None,
         }
     }
 }
@@ -135,6 +138,7 @@ pub fn collect_rollouts(
         WriterOptions {
             fps: sim.control_hz.round() as u32,
             overwrite,
+            video: cfg.video.clone(),
             ..Default::default()
         },
     )?;

@@ -34,6 +34,7 @@ fn rollout_episodes_replay_to_the_success_flags_they_carry() {
         // One environment: chains run one after another, so their episodes come in order.
         envs: 1,
         progress: false,
+        video: None,
     };
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("rollouts");

@@ -262,10 +262,11 @@ fn reward_into(
                 })
                 .collect()
         });
-        for ep in results {
+        for (ep, &i) in results.into_iter().zip(chunk) {
             let ep = ep?;
             frames += ep.len();
-            writer.add(&ep)?;
+            // Video-backed cameras keep their files: the rewards add columns only.
+            writer.add_from(&ep, &ds, i)?;
             done += 1;
         }
         tick(done, n);

@@ -5,10 +5,11 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use reinbot_core::SceneName;
+use reinbot_core::{SceneName, VideoCodec};
 use reinbot_data::collect::Recipe;
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::summary::summarise;
+use reinbot_data::video::VideoOptions;
 
 #[derive(Args)]
 pub struct CollectArgs {
@@ -54,11 +55,38 @@ pub struct CollectArgs {
     /// unsharded dataset.
     #[arg(long, value_name = "I/N", conflicts_with = "policy")]
     shard: Option<reinbot_core::Shard>,
+    #[command(flatten)]
+    video: VideoArgs,
     /// Replace an existing dataset at --out.
     #[arg(long)]
     force: bool,
     #[arg(long)]
     json: bool,
+}
+
+/// How cameras are stored.
+#[derive(Args, Clone)]
+pub struct VideoArgs {
+    /// Store the cameras as MP4 videos (LeRobot v3's hub layout: videos/<camera>/chunk-000/
+    /// file-000.mp4, several times smaller) instead of PNG frames in the parquet. Needs ffmpeg.
+    #[arg(long)]
+    video: bool,
+    /// The codec of --video.
+    #[arg(long, value_enum, default_value_t = VideoCodec::Av1, requires = "video")]
+    video_codec: VideoCodec,
+    /// Constant rate factor of --video: lower keeps more detail (LeRobot's default: 30).
+    #[arg(long, default_value_t = 30, requires = "video")]
+    video_crf: u32,
+}
+
+impl VideoArgs {
+    fn options(&self) -> Option<VideoOptions> {
+        self.video.then(|| VideoOptions {
+            codec: self.video_codec,
+            crf: self.video_crf,
+            ..Default::default()
+        })
+    }
 }
 
 #[derive(Subcommand)]
@@ -92,6 +120,18 @@ pub enum DatasetCommand {
         inputs: Vec<PathBuf>,
         #[arg(long)]
         out: PathBuf,
+        /// Replace an existing dataset at --out.
+        #[arg(long)]
+        force: bool,
+    },
+    /// The same dataset with its cameras stored the other way: as MP4 videos (--video) or as
+    /// PNG frames in the parquet (without it). Every column, instruction and metadata is kept.
+    Convert {
+        input: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        video: VideoArgs,
         /// Replace an existing dataset at --out.
         #[arg(long)]
         force: bool,
@@ -173,6 +213,7 @@ pub fn run_collect(args: CollectArgs) -> Result<()> {
         &args.out,
         args.workers,
         args.force,
+        args.video.options(),
         &|done, total| {
             bar.set_length(total as u64);
             bar.set_position(done as u64);
@@ -215,6 +256,7 @@ fn run_rollouts(args: &CollectArgs, run: &std::path::Path) -> Result<()> {
         ep_len: args.ep_len,
         envs: 10,
         progress: !args.json,
+        video: args.video.options(),
     };
     let mut policy = NetworkPolicy::load(
         run,
@@ -255,6 +297,40 @@ fn run_rollouts(args: &CollectArgs, run: &std::path::Path) -> Result<()> {
 
 pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
     match cmd {
+        DatasetCommand::Convert {
+            input,
+            out,
+            video,
+            force,
+        } => {
+            let bar = count_bar("convert", "episodes");
+            let s = reinbot_data::merge::convert(
+                &input,
+                &out,
+                video.options(),
+                force,
+                &|done, total| {
+                    bar.set_length(total as u64);
+                    bar.set_position(done as u64);
+                },
+            )
+            .with_context(|| format!("converting {} into {}", input.display(), out.display()))?;
+            bar.finish_and_clear();
+            reinbot_reward::dataset::merge_reward_meta(std::slice::from_ref(&input), &out)?;
+            let size = |p: &std::path::Path| reinbot_data::merge::dir_bytes(p).unwrap_or(0);
+            println!(
+                "wrote {}: {} episodes, {} frames, cameras as {} ({:.1} MB; {} was {:.1} MB)",
+                out.display(),
+                s.episodes,
+                s.frames,
+                video
+                    .options()
+                    .map_or("PNG frames".to_string(), |v| format!("{} video", v.codec)),
+                size(&out) as f64 / 1e6,
+                input.display(),
+                size(&input) as f64 / 1e6
+            );
+        }
         DatasetCommand::Merge { inputs, out, force } => {
             let bar = count_bar("merge", "episodes");
             let s = reinbot_data::merge::merge(&inputs, &out, force, &|done, total| {

@@ -6,6 +6,6 @@ pub mod stats;
 pub mod write;
 
 pub use info::{Feature, Info};
-pub use read::{EpisodeEntry, LeRobotDataset};
+pub use read::{EpisodeEntry, LeRobotDataset, VideoSpan};
 pub use stats::FeatureStats;
 pub use write::{DatasetWriter, WriteSummary, WriterOptions};

@@ -1,5 +1,6 @@
-//! Writing LeRobot v3.0 datasets (images embedded as PNG in the data parquet, as LeRobot's
-//! `use_videos=False` does). Everything is written under a temporary directory that is
+//! Writing LeRobot v3.0 datasets: cameras embedded as PNG in the data parquet (LeRobot's
+//! `use_videos=False`) or, with [`WriterOptions::video`], encoded as MP4 files under `videos/`
+//! (the hub's default layout; one file per camera holds many episodes). Everything is written under a temporary directory that is
 //! renamed into place by [`DatasetWriter::finish`], so a crash never leaves a dataset that
 //! looks complete.
 
@@ -19,9 +20,13 @@ use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 use serde_json::{Map, Value, json};
 
-use super::info::{CODEBASE_VERSION, DATA_PATH, EPISODES_PATH, Feature, INDEX_COLUMNS, Info, fill};
+use super::VideoSpan;
+use super::info::{
+    CODEBASE_VERSION, DATA_PATH, EPISODES_PATH, Feature, INDEX_COLUMNS, Info, VIDEO_PATH, fill,
+};
 use super::stats::{FeatureStats, ImageStatsAcc, QUANTILES};
 use crate::episode::{Column, Episode, EpisodeMeta};
+use crate::video::{VideoEncoder, VideoOptions};
 use crate::{DataError, io_error};
 
 /// How a dataset is written.
@@ -31,6 +36,10 @@ pub struct WriterOptions {
     pub robot_type: String,
     /// A data file is closed and the next one started past this size (LeRobot: 100 MB).
     pub data_file_mb: u64,
+    /// Store cameras as MP4 videos encoded this way instead of PNG frames in the parquet.
+    pub video: Option<VideoOptions>,
+    /// A camera's video file is closed and the next one started past this size (LeRobot: 200 MB).
+    pub video_file_mb: u64,
     /// Replace an existing dataset at the output path.
     pub overwrite: bool,
     /// `names` to record for features (e.g. carried over from a dataset being rewritten, so a
@@ -44,6 +53,8 @@ impl Default for WriterOptions {
             fps: 20,
             robot_type: "reinbot_sim".into(),
             data_file_mb: 100,
+            video: None,
+            video_file_mb: 200,
             overwrite: false,
             feature_names: BTreeMap::new(),
         }
@@ -51,11 +62,18 @@ impl Default for WriterOptions {
 }
 
 impl WriterOptions {
-    /// Options that keep `ds`'s frame rate, robot type and feature names (a pass that rewrites
-    /// a dataset, or merges or splits it).
+    /// Options that keep `ds`'s frame rate, robot type, feature names and camera storage (a pass
+    /// that rewrites a dataset, or merges or splits it). A video-backed `ds` gives video options
+    /// with its codec, CRF and keyframe interval where `meta/info.json` names them (others
+    /// default to LeRobot's).
     pub fn like(ds: &super::LeRobotDataset, overwrite: bool) -> Self {
         Self {
             fps: ds.fps(),
+            video: ds
+                .features()
+                .iter()
+                .find(|(_, f)| f.dtype == "video")
+                .map(|(_, f)| video_options_of(f)),
             robot_type: ds.info().robot_type.clone().unwrap_or_default(),
             overwrite,
             feature_names: ds
@@ -86,6 +104,70 @@ struct EpisodeRecord {
     file: i64,
     from: usize,
     stats: Vec<(String, FeatureStats)>,
+    /// Where each video-backed camera's frames of the episode are.
+    videos: Vec<(String, VideoSpan)>,
+}
+
+/// One camera's MP4 file being written, and where it lies in the chunked layout.
+struct CameraVideo {
+    encoder: Option<VideoEncoder>,
+    chunk: i64,
+    file: i64,
+    /// Source files already linked in, by identity: where each went.
+    linked: BTreeMap<FileIdentity, (i64, i64)>,
+}
+
+impl CameraVideo {
+    fn new() -> Self {
+        Self {
+            encoder: None,
+            chunk: 0,
+            file: 0,
+            linked: BTreeMap::new(),
+        }
+    }
+
+    /// Closes the file being encoded, if any, so the next frames or link start a new one.
+    fn close(&mut self) -> Result<(), DataError> {
+        if let Some(e) = self.encoder.take() {
+            e.finish()?;
+            self.advance();
+        }
+        Ok(())
+    }
+
+    fn advance(&mut self) {
+        self.file += 1;
+        if self.file >= CHUNKS_SIZE {
+            self.file = 0;
+            self.chunk += 1;
+        }
+    }
+}
+
+/// What makes two paths the same file: hard links of one source (parts of one dataset that a
+/// sharded pass linked) count once.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+enum FileIdentity {
+    #[cfg(unix)]
+    Inode(u64, u64),
+    #[cfg_attr(unix, allow(dead_code))]
+    Path(PathBuf),
+}
+
+fn file_identity(path: &Path) -> Result<FileIdentity, DataError> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        let m = std::fs::metadata(path).map_err(crate::open_error(path))?;
+        Ok(FileIdentity::Inode(m.dev(), m.ino()))
+    }
+    #[cfg(not(unix))]
+    {
+        Ok(FileIdentity::Path(
+            path.canonicalize().map_err(crate::open_error(path))?,
+        ))
+    }
 }
 
 /// Global statistics accumulated over every frame.
@@ -109,6 +191,7 @@ pub struct DatasetWriter {
     episodes: Vec<EpisodeRecord>,
     metas: Vec<EpisodeMeta>,
     acc: BTreeMap<String, Acc>,
+    videos: BTreeMap<String, CameraVideo>,
     finished: bool,
 }
 
@@ -147,12 +230,34 @@ impl DatasetWriter {
             episodes: Vec::new(),
             metas: Vec::new(),
             acc: BTreeMap::new(),
+            videos: BTreeMap::new(),
             finished: false,
         })
     }
 
     /// Appends one episode. Its features must match the first episode's.
     pub fn add(&mut self, ep: &Episode) -> Result<(), DataError> {
+        self.add_maybe_from(ep, None)
+    }
+
+    /// Appends `ep`, which is episode `index` of `source` with the same frames (a pass that
+    /// adds columns, or a merge). Cameras that `source` stores as video in the same codec are
+    /// not encoded again: the source's files are hard-linked (or copied) in whole and the
+    /// episode points into them, so no generation of compression is lost.
+    pub fn add_from(
+        &mut self,
+        ep: &Episode,
+        source: &super::LeRobotDataset,
+        index: usize,
+    ) -> Result<(), DataError> {
+        self.add_maybe_from(ep, Some((source, index)))
+    }
+
+    fn add_maybe_from(
+        &mut self,
+        ep: &Episode,
+        source: Option<(&super::LeRobotDataset, usize)>,
+    ) -> Result<(), DataError> {
         ep.validate()?;
         let len = ep.len();
         if len == 0 {
@@ -161,7 +266,7 @@ impl DatasetWriter {
                 self.episodes.len()
             )));
         }
-        let features = episode_features(ep);
+        let features = episode_features(ep, self.opts.video.as_ref(), self.opts.fps);
         match &self.features {
             None => self.features = Some(features.clone()),
             Some(first) if *first != features => {
@@ -189,7 +294,7 @@ impl DatasetWriter {
             }
         };
         let from = self.frames;
-        let (batch, stats) = self.episode_batch(ep, index, task_index, from)?;
+        let (batch, stats, videos) = self.episode_batch(ep, index, task_index, from, source)?;
         let path = self.current_data_path();
         if self.writer.is_none() {
             self.open_data_file(batch.schema())?;
@@ -208,6 +313,7 @@ impl DatasetWriter {
             file: self.file,
             from,
             stats,
+            videos,
         });
         self.metas.push(ep.meta.clone());
         self.frames += len;
@@ -262,34 +368,34 @@ impl DatasetWriter {
         index: usize,
         task_index: usize,
         from: usize,
-    ) -> Result<(RecordBatch, Vec<(String, FeatureStats)>), DataError> {
+        source: Option<(&super::LeRobotDataset, usize)>,
+    ) -> Result<EpisodeBatch, DataError> {
         let len = ep.len();
         let features = self.features.clone().expect("set on the first episode");
         let mut fields = Vec::new();
         let mut arrays: Vec<ArrayRef> = Vec::new();
         let mut stats = Vec::new();
+        let mut videos = Vec::new();
         let mut hf = Map::new();
         for (key, feature) in &features {
-            if feature.dtype == "image" {
+            if feature.is_visual() {
                 let frames = &ep.images[key];
-                let mut bytes = Vec::with_capacity(len);
-                let mut acc = ImageStatsAcc::default();
-                let global = match self
-                    .acc
-                    .entry(key.clone())
-                    .or_insert_with(|| Acc::Image(ImageStatsAcc::default()))
-                {
-                    Acc::Image(g) => g,
-                    Acc::Numeric { .. } => unreachable!("a feature keeps its kind"),
-                };
-                for f in frames {
-                    bytes.push(
-                        reinbot_core::image::encode_png(f)
-                            .map_err(|e| DataError::Invalid(format!("{key}: {e}")))?,
-                    );
-                    acc.add(&f.data);
-                    global.add(&f.data);
+                stats.push((key.clone(), self.image_stats(key, frames)));
+                if feature.dtype == "video" {
+                    // Video-backed cameras have no column in the data parquet (as LeRobot's).
+                    let fps = self.opts.fps;
+                    let span = match source.and_then(|(ds, i)| linkable(ds, i, key, feature, fps)) {
+                        Some((ds, span)) => self.link_video(ds, key, span)?,
+                        None => self.encode_video(key, frames)?,
+                    };
+                    videos.push((key.clone(), span));
+                    continue;
                 }
+                let bytes = frames
+                    .iter()
+                    .map(reinbot_core::image::encode_png)
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| DataError::Invalid(format!("{key}: {e}")))?;
                 let paths: Vec<String> = (0..len).map(|t| format!("frame-{t:06}.png")).collect();
                 let struct_fields = Fields::from(vec![
                     Field::new("bytes", DataType::Binary, true),
@@ -307,7 +413,6 @@ impl DatasetWriter {
                 );
                 fields.push(Field::new(key, DataType::Struct(struct_fields), true));
                 arrays.push(Arc::new(arr));
-                stats.push((key.clone(), acc.stats()));
                 hf.insert(key.clone(), json!({"_type": "Image"}));
                 continue;
             }
@@ -352,7 +457,121 @@ impl DatasetWriter {
         let schema = Arc::new(Schema::new_with_metadata(fields, meta));
         let batch = RecordBatch::try_new(schema, arrays)
             .map_err(|e| DataError::Invalid(format!("episode {index}: {e}")))?;
-        Ok((batch, stats))
+        Ok((batch, stats, videos))
+    }
+
+    /// The episode's statistics of one camera; the dataset's are accumulated on the way.
+    fn image_stats(&mut self, key: &str, frames: &[reinbot_core::Image]) -> FeatureStats {
+        let global = match self
+            .acc
+            .entry(key.to_string())
+            .or_insert_with(|| Acc::Image(ImageStatsAcc::default()))
+        {
+            Acc::Image(g) => g,
+            Acc::Numeric { .. } => unreachable!("a feature keeps its kind"),
+        };
+        let mut acc = ImageStatsAcc::default();
+        for f in frames {
+            acc.add(&f.data);
+            global.add(&f.data);
+        }
+        acc.stats()
+    }
+
+    /// Appends an episode's frames of one camera to its current video file, and starts the
+    /// next file once this one has grown past `video_file_mb`.
+    fn encode_video(
+        &mut self,
+        key: &str,
+        frames: &[reinbot_core::Image],
+    ) -> Result<VideoSpan, DataError> {
+        let fps = self.opts.fps;
+        let opts = self
+            .opts
+            .video
+            .as_ref()
+            .expect("video features exist only with video options");
+        let camera = self
+            .videos
+            .entry(key.to_string())
+            .or_insert_with(CameraVideo::new);
+        let encoder = match &mut camera.encoder {
+            Some(e) => e,
+            slot @ None => {
+                let first = frames.first().ok_or_else(|| {
+                    DataError::Invalid(format!("{key}: an episode without frames"))
+                })?;
+                let path =
+                    self.tmp_root
+                        .join(fill(VIDEO_PATH, Some(key), camera.chunk, camera.file));
+                slot.insert(VideoEncoder::start(
+                    opts,
+                    &path,
+                    first.width,
+                    first.height,
+                    fps,
+                )?)
+            }
+        };
+        let start = encoder.frames();
+        for f in frames {
+            encoder.push(f)?;
+        }
+        let span = VideoSpan {
+            chunk: camera.chunk,
+            file: camera.file,
+            from_timestamp: start as f64 / fps as f64,
+            to_timestamp: (start + frames.len()) as f64 / fps as f64,
+        };
+        if encoder.bytes_on_disk() > self.opts.video_file_mb * 1_000_000 {
+            camera.close()?;
+        }
+        Ok(span)
+    }
+
+    /// Points an episode into a source dataset's video file, bringing the file in (once) as
+    /// the camera's next file.
+    fn link_video(
+        &mut self,
+        source: &super::LeRobotDataset,
+        key: &str,
+        span: VideoSpan,
+    ) -> Result<VideoSpan, DataError> {
+        let rel = source
+            .info()
+            .video_file(key, span.chunk, span.file)
+            .ok_or_else(|| DataError::Missing {
+                file: source.root().join("meta/info.json").display().to_string(),
+                what: "`video_path`".into(),
+            })?;
+        let from = source.root().join(rel);
+        let identity = file_identity(&from)?;
+        let camera = self
+            .videos
+            .entry(key.to_string())
+            .or_insert_with(CameraVideo::new);
+        let (chunk, file) = match camera.linked.get(&identity) {
+            Some(at) => *at,
+            None => {
+                camera.close()?;
+                let at = (camera.chunk, camera.file);
+                let to = self.tmp_root.join(fill(VIDEO_PATH, Some(key), at.0, at.1));
+                if let Some(dir) = to.parent() {
+                    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+                }
+                if std::fs::hard_link(&from, &to).is_err() {
+                    std::fs::copy(&from, &to).map_err(io_error(&from))?;
+                }
+                camera.linked.insert(identity, at);
+                camera.advance();
+                at
+            }
+        };
+        Ok(VideoSpan {
+            chunk,
+            file,
+            ..span
+        })
     }
 
     fn add_numeric(&mut self, key: &str, dim: usize, values: &[f64]) {
@@ -368,6 +587,9 @@ impl DatasetWriter {
     /// Writes the metadata and moves the dataset into place.
     pub fn finish(mut self) -> Result<WriteSummary, DataError> {
         self.close_data_file()?;
+        for camera in self.videos.values_mut() {
+            camera.close()?;
+        }
         let features = self
             .features
             .clone()
@@ -403,9 +625,12 @@ impl DatasetWriter {
             total_tasks: self.tasks.len(),
             chunks_size: CHUNKS_SIZE as usize,
             data_files_size_in_mb: self.opts.data_file_mb,
-            video_files_size_in_mb: 200,
+            video_files_size_in_mb: self.opts.video_file_mb,
             data_path: DATA_PATH.into(),
-            video_path: None,
+            video_path: features
+                .iter()
+                .any(|(_, f)| f.dtype == "video")
+                .then(|| VIDEO_PATH.to_string()),
             robot_type: Some(self.opts.robot_type.clone()),
             splits: [(
                 "train".to_string(),
@@ -489,7 +714,62 @@ pub(crate) fn write_json(path: &Path, v: &Value) -> Result<(), DataError> {
     std::fs::rename(&tmp, path).map_err(io_error(path))
 }
 
-fn episode_features(ep: &Episode) -> Vec<(String, Feature)> {
+/// Where episode `index`'s frames of camera `key` lie in `source`, when they can be linked
+/// into a dataset at `fps` whose `feature` that is: `source` stores the camera as video of the
+/// same frame rate, size, codec and pixel format.
+fn linkable<'a>(
+    source: &'a super::LeRobotDataset,
+    index: usize,
+    key: &str,
+    feature: &Feature,
+    fps: u32,
+) -> Option<(&'a super::LeRobotDataset, VideoSpan)> {
+    let (_, theirs) = source.features().iter().find(|(k, _)| k == key)?;
+    if source.fps() != fps {
+        return None;
+    }
+    let info = |f: &Feature, field: &str| f.info.as_ref().and_then(|i| i.get(field)).cloned();
+    let same = theirs.dtype == "video"
+        && theirs.shape == feature.shape
+        && ["video.codec", "video.pix_fmt"]
+            .iter()
+            .all(|field| info(theirs, field) == info(feature, field));
+    let span = *source.episodes().get(index)?.videos.get(key)?;
+    same.then_some((source, span))
+}
+
+/// A video feature's codec, CRF and keyframe interval as `meta/info.json` records them.
+fn video_options_of(feature: &Feature) -> VideoOptions {
+    let info = feature.info.as_ref();
+    let field = |name: &str| info.and_then(|i| i.get(name));
+    let default = VideoOptions::default();
+    VideoOptions {
+        codec: field("video.codec")
+            .and_then(|v| v.as_str())
+            .and_then(|c| c.parse().ok())
+            .unwrap_or(default.codec),
+        crf: field("video.crf")
+            .and_then(|v| v.as_u64())
+            .map_or(default.crf, |v| v as u32),
+        gop: field("video.g")
+            .and_then(|v| v.as_u64())
+            .map_or(default.gop, |v| v as u32),
+        ..default
+    }
+}
+
+/// An episode's data-parquet batch, its statistics and its video spans.
+type EpisodeBatch = (
+    RecordBatch,
+    Vec<(String, FeatureStats)>,
+    Vec<(String, VideoSpan)>,
+);
+
+fn episode_features(
+    ep: &Episode,
+    video: Option<&VideoOptions>,
+    fps: u32,
+) -> Vec<(String, Feature)> {
     let mut out = Vec::new();
     for (k, c) in &ep.columns {
         let names = Value::Null;
@@ -511,10 +791,10 @@ fn episode_features(ep: &Episode) -> Vec<(String, Feature)> {
         out.push((
             k.clone(),
             Feature {
-                dtype: "image".into(),
+                dtype: if video.is_some() { "video" } else { "image" }.into(),
                 shape: vec![h, w, 3],
                 names: json!(["height", "width", "channels"]),
-                info: None,
+                info: video.map(|v| v.feature_info(w as u32, h as u32, fps)),
             },
         ));
     }
@@ -683,6 +963,52 @@ fn write_episodes(
             .map(|e| (e.from + e.length) as i64)
             .collect(),
     );
+    for (key, _) in features.iter().filter(|(_, f)| f.dtype == "video") {
+        let span = |e: &EpisodeRecord| {
+            e.videos
+                .iter()
+                .find(|(k, _)| k == key)
+                .map(|(_, s)| *s)
+                .expect("every episode has a span of every video feature")
+        };
+        for (name, values) in [
+            (
+                "chunk_index",
+                episodes.iter().map(|e| span(e).chunk).collect(),
+            ),
+            (
+                "file_index",
+                episodes.iter().map(|e| span(e).file).collect(),
+            ),
+        ] {
+            int_col(
+                &mut fields,
+                &mut arrays,
+                &format!("videos/{key}/{name}"),
+                values,
+            );
+        }
+        for (name, values) in [
+            (
+                "from_timestamp",
+                episodes
+                    .iter()
+                    .map(|e| span(e).from_timestamp)
+                    .collect::<Vec<_>>(),
+            ),
+            (
+                "to_timestamp",
+                episodes.iter().map(|e| span(e).to_timestamp).collect(),
+            ),
+        ] {
+            fields.push(Field::new(
+                format!("videos/{key}/{name}"),
+                DataType::Float64,
+                true,
+            ));
+            arrays.push(Arc::new(arrow_array::Float64Array::from(values)));
+        }
+    }
 
     let keys: Vec<String> = features
         .iter()
@@ -690,7 +1016,7 @@ fn write_episodes(
         .chain(INDEX_COLUMNS.iter().map(|s| s.to_string()))
         .collect();
     for key in &keys {
-        let image = features.iter().any(|(k, f)| k == key && f.dtype == "image");
+        let image = features.iter().any(|(k, f)| k == key && f.is_visual());
         let stat_of = |e: &EpisodeRecord| {
             e.stats
                 .iter()
