@@ -176,3 +176,67 @@ fn shards_of_collect_and_reward_merge_into_the_unsharded_dataset_byte_for_byte()
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("use fewer shards"));
 }
+
+fn ffmpeg_available() -> bool {
+    let ok = Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    // CI installs ffmpeg (.ci/run); there this test must run.
+    assert!(
+        ok || std::env::var_os("CI").is_none(),
+        "ffmpeg is missing on CI"
+    );
+    ok
+}
+
+#[cfg(unix)]
+#[test]
+fn collect_video_then_reward_keeps_the_video_files_and_convert_goes_back_to_png() {
+    use std::os::unix::fs::MetadataExt;
+    if !ffmpeg_available() {
+        eprintln!("skipping: ffmpeg is not installed");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (video, png) = (dir.path().join("video"), dir.path().join("png"));
+    let (video_s, png_s) = (video.to_str().unwrap(), png.to_str().unwrap());
+    let o = reinbot(&["collect", "--recipe", "tiny", "--video", "--out", video_s]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let info = |p: &str| -> serde_json::Value {
+        let o = reinbot(&["dataset", "info", p, "--json"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let before = info(video_s);
+    let mp4 = video.join("videos/observation.images.static/chunk-000/file-000.mp4");
+    let inode = std::fs::metadata(&mp4).unwrap().ino();
+    // The reward pass adds columns; the camera files stay the same files.
+    let o = reinbot(&["reward", video_s, "--workers", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::metadata(&mp4).unwrap().ino(), inode);
+    let o = reinbot(&["dataset", "convert", video_s, "--out", png_s]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("PNG frames"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert!(!png.join("videos").exists());
+    let after = info(png_s);
+    for field in ["episodes", "frames", "tasks", "sources"] {
+        assert_eq!(after[field], before[field], "{field}");
+    }
+    // --video-codec without --video is refused rather than ignored.
+    let o = reinbot(&[
+        "collect",
+        "--recipe",
+        "tiny",
+        "--video-codec",
+        "h264",
+        "--out",
+        png_s,
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--video"));
+}

@@ -685,6 +685,8 @@ impl DatasetWriter {
 impl Drop for DatasetWriter {
     fn drop(&mut self) {
         if !self.finished {
+            // Encoders still running are stopped before their files are removed.
+            self.videos.clear();
             // An unfinished dataset never appears under the final name.
             let _ = std::fs::remove_dir_all(&self.tmp_root);
         }
