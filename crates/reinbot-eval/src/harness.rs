@@ -120,8 +120,15 @@ pub fn bootstrap_interval(values: &[f64], seed: u64) -> [f64; 2] {
 /// Sees every executed step of an evaluation and every subtask's end: how rollouts of a
 /// policy are recorded.
 pub trait StepRecorder {
-    /// Chain `chain`'s observation (with both camera images) before `action` is executed.
-    fn step(&mut self, chain: usize, obs: &Observation, action: &[f32; crate::policy::ACTION_DIM]);
+    /// Chain `chain`'s observation (with both camera images) before `action` is executed;
+    /// `plan` is the policy's latest prediction for the chain (network policies).
+    fn step(
+        &mut self,
+        chain: usize,
+        obs: &Observation,
+        action: &[f32; crate::policy::ACTION_DIM],
+        plan: Option<&crate::policy::Plan>,
+    );
     /// Chain `chain`'s subtask `task` ended, successfully or not; its steps are those since the
     /// chain's previous subtask ended.
     fn subtask_end(&mut self, chain: usize, task: Task, success: bool) -> Result<(), EvalError>;
@@ -257,7 +264,7 @@ pub fn evaluate_recorded(
                 }
             }
             if let Some(rec) = recorder.as_deref_mut() {
-                rec.step(r.chain, &obs[i], &actions[i]);
+                rec.step(r.chain, &obs[i], &actions[i], policy.last_plan(s));
             }
         }
         // Record frames for the GIFs.

@@ -12,7 +12,7 @@ pub use harness::{
     CALVIN_CHAIN_LEN, EvalConfig, EvalResults, StepRecorder, chain_lengths, evaluate,
     evaluate_recorded, pool_seeds, table,
 };
-pub use policy::{ExpertPolicy, NetworkPolicy, Policy};
+pub use policy::{ExpertPolicy, NetworkPolicy, Plan, Policy};
 pub use reinbot_core::{ChunkExecution, Suite};
 pub use rollouts::{RolloutConfig, RolloutSummary, collect_rollouts};
 

@@ -5,7 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use reinbot_core::{CameraRole, Image};
-pub use reinbot_model::NetworkPolicy;
+pub use reinbot_model::{NetworkPolicy, Plan};
 use reinbot_sim::env::{Env, Observation};
 use reinbot_sim::expert::{Expert, ExpertStyle};
 use reinbot_sim::tasks::Task;
@@ -29,6 +29,10 @@ pub trait Policy {
     /// The total RTG the policy predicted at each step so far (ReinboT only).
     fn predicted_rtg(&self) -> &[f32] {
         &[]
+    }
+    /// The latest prediction for `slot` (network policies: RTG and action chunk).
+    fn last_plan(&self, _slot: usize) -> Option<&Plan> {
+        None
     }
 }
 
@@ -120,5 +124,8 @@ impl Policy for NetworkPolicy {
 
     fn predicted_rtg(&self) -> &[f32] {
         NetworkPolicy::predicted_rtg(self)
+    }
+    fn last_plan(&self, slot: usize) -> Option<&Plan> {
+        NetworkPolicy::last_plan(self, slot)
     }
 }

@@ -78,7 +78,13 @@ struct DatasetRecorder<'a> {
 }
 
 impl StepRecorder for DatasetRecorder<'_> {
-    fn step(&mut self, chain: usize, obs: &Observation, action: &[f32; ACTION_DIM]) {
+    fn step(
+        &mut self,
+        chain: usize,
+        obs: &Observation,
+        action: &[f32; ACTION_DIM],
+        _plan: Option<&crate::policy::Plan>,
+    ) {
         if self.runs.len() <= chain {
             self.runs
                 .resize_with(chain + 1, || Recorder::new(self.scene));

@@ -36,7 +36,7 @@ pub use batch::{FrameInput, TrainBatch, synthetic_batch};
 pub use config::{BackboneConfig, ModelConfig};
 pub use layout::{Slot, TokenLayout};
 pub use model::{Act, Observations, ReinboT, TrainOutput};
-pub use policy::NetworkPolicy;
+pub use policy::{NetworkPolicy, Plan};
 pub use presets::{PresetSpec, TrainingDefaults};
 pub use reinbot_core::Preset;
 

@@ -26,6 +26,19 @@ struct Slot {
     /// (step made, chunk) for temporal ensembling.
     chunks: VecDeque<(usize, Vec<Vec<f32>>)>,
     step: usize,
+    last_plan: Option<Plan>,
+}
+
+/// What one forward pass predicted for a slot: shown by evaluation recordings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// The slot's step at which it was made.
+    pub step: usize,
+    /// The predicted ReturnToGo vector (total first), in the dataset's units; empty for
+    /// policies without an RTG head.
+    pub rtg: Vec<f32>,
+    /// The predicted chunk of raw actions, the first to be executed now.
+    pub chunk: Vec<Vec<f32>>,
 }
 
 pub struct NetworkPolicy {
@@ -200,6 +213,7 @@ impl NetworkPolicy {
             queued: VecDeque::new(),
             chunks: VecDeque::new(),
             step: 0,
+            last_plan: None,
         });
     }
 
@@ -280,16 +294,20 @@ impl NetworkPolicy {
             .into_data()
             .try_to_vec::<f32>()
             .map_err(|e| ModelError::Input(format!("{e:?}")))?;
+        let mut rtg_rows: Vec<Vec<f32>> = vec![Vec::new(); b];
         if let Some(r) = act.rtg {
             let d = r.dims()[1];
             let v: Vec<f32> = r
                 .into_data()
                 .try_to_vec::<f32>()
                 .map_err(|e| ModelError::Input(format!("{e:?}")))?;
-            self.rtg
-                .extend(v.chunks(d).map(|row| row[0] * self.processor.rtg_scale));
+            let scale = self.processor.rtg_scale;
+            self.rtg.extend(v.chunks(d).map(|row| row[0] * scale));
+            for (out, row) in rtg_rows.iter_mut().zip(v.chunks(d)) {
+                *out = row.iter().map(|x| x * scale).collect();
+            }
         }
-        Ok((0..b)
+        let chunks: Vec<Vec<Vec<f32>>> = (0..b)
             .map(|i| {
                 (0..k)
                     .map(|j| {
@@ -299,7 +317,21 @@ impl NetworkPolicy {
                     })
                     .collect()
             })
-            .collect())
+            .collect();
+        for ((&s, rtg), chunk) in slots.iter().zip(rtg_rows).zip(&chunks) {
+            let slot = self.slots[s].as_mut().expect("slot begun");
+            slot.last_plan = Some(Plan {
+                step: slot.step,
+                rtg,
+                chunk: chunk.clone(),
+            });
+        }
+        Ok(chunks)
+    }
+
+    /// The latest forward pass's prediction for `slot` (none before its first).
+    pub fn last_plan(&self, slot: usize) -> Option<&Plan> {
+        self.slots.get(slot)?.as_ref()?.last_plan.as_ref()
     }
 
     /// Appends each slot's newest observation and returns each slot's action for this step

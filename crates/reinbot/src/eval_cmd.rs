@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::Args;
 use reinbot_core::{ChunkExecution, SceneName, Suite};
-use reinbot_eval::{EvalConfig, EvalResults, ExpertPolicy, NetworkPolicy, evaluate, table};
+use reinbot_eval::{EvalConfig, EvalResults, ExpertPolicy, NetworkPolicy, Policy, evaluate, table};
 use reinbot_sim::config::SimConfig;
 
 #[derive(Args)]
@@ -48,6 +48,14 @@ pub struct EvalArgs {
     /// GIFs of the first N chains.
     #[arg(long, default_value_t = 3)]
     pub gifs: usize,
+    /// Record the first --rrd-chains chains as rerun recordings in this directory
+    /// (chain_000.rrd, …: cameras, state, action, predicted RTG and action chunks; open with
+    /// `rerun DIR/chain_000.rrd`). Needs a build with `--features rerun`.
+    #[arg(long, value_name = "DIR")]
+    pub rrd: Option<PathBuf>,
+    /// Chains --rrd records.
+    #[arg(long, default_value_t = 3, requires = "rrd")]
+    pub rrd_chains: usize,
     /// Where results.json and the GIFs go [default: CHECKPOINT/eval-SUITE, or runs/eval-expert].
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -79,22 +87,64 @@ pub fn evaluate_args(
             chain_len: args.chain_len,
             action_noise: 0.0,
         };
-        let r = if args.expert {
-            evaluate(
-                &mut ExpertPolicy::new(cfg.envs),
-                name,
-                &SimConfig::default(),
-                &cfg,
-            )?
+        let mut policy: Box<dyn Policy> = if args.expert {
+            Box::new(ExpertPolicy::new(cfg.envs))
         } else {
             let ckpt = args.checkpoint.as_ref().expect("checked");
-            let mut policy =
-                NetworkPolicy::load(ckpt, cfg.envs.min(cfg.chains).max(1), args.execution)?;
-            evaluate(&mut policy, name, &SimConfig::default(), &cfg)?
+            Box::new(NetworkPolicy::load(
+                ckpt,
+                cfg.envs.min(cfg.chains).max(1),
+                args.execution,
+            )?)
+        };
+        let sim = SimConfig::default();
+        let r = match (&args.rrd, k) {
+            (Some(dir), 0) => record(policy.as_mut(), name, &sim, &cfg, dir, args.rrd_chains)?,
+            _ => evaluate(policy.as_mut(), name, &sim, &cfg)?,
         };
         all.push(r);
     }
     Ok(all)
+}
+
+/// An evaluation whose first `chains` chains are recorded for rerun into `dir`.
+#[cfg(feature = "rerun")]
+fn record(
+    policy: &mut dyn Policy,
+    name: &str,
+    sim: &SimConfig,
+    cfg: &EvalConfig,
+    dir: &std::path::Path,
+    chains: usize,
+) -> Result<EvalResults> {
+    let fps = sim.control_hz.round() as u32;
+    let mut recorder = crate::viz_cmd::EvalRecorder::new(dir.to_path_buf(), chains, fps)?;
+    let r = reinbot_eval::evaluate_recorded(policy, name, sim, cfg, Some(&mut recorder))?;
+    let files = recorder.finish()?;
+    eprintln!(
+        "recorded {} chains to {} (open one with `rerun {}`)",
+        files.len(),
+        dir.display(),
+        files
+            .first()
+            .map_or(String::new(), |f| f.display().to_string())
+    );
+    Ok(r)
+}
+
+#[cfg(not(feature = "rerun"))]
+fn record(
+    _: &mut dyn Policy,
+    _: &str,
+    _: &SimConfig,
+    _: &EvalConfig,
+    _: &std::path::Path,
+    _: usize,
+) -> Result<EvalResults> {
+    bail!(
+        "--rrd needs rerun support, which this build left out; rebuild with \
+         `cargo build --release --features rerun`"
+    )
 }
 
 pub fn run(args: EvalArgs) -> Result<()> {

@@ -11,6 +11,7 @@ mod serve_cmd;
 mod sim_cmd;
 mod study;
 mod train_cmd;
+mod viz_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -41,6 +42,9 @@ enum Command {
     /// Inspect datasets.
     #[command(subcommand)]
     Dataset(data_cmd::DatasetCommand),
+    /// Look at an episode in the rerun viewer: cameras, state, actions, sub-goals, rewards and
+    /// returns on one timeline (an .rrd file, or a live viewer with --spawn).
+    Viz(viz_cmd::VizArgs),
     /// Train a policy (ReinboT, GR-1 or RWR): pre-training, fine-tuning, resume.
     Train(train_cmd::TrainArgs),
     /// Redraw a run's loss curves (RUN/loss.png) from its metrics.
@@ -94,6 +98,7 @@ fn main() -> anyhow::Result<()> {
         Command::Sim(cmd) => sim_cmd::run(cmd),
         Command::Collect(args) => data_cmd::run_collect(args),
         Command::Dataset(cmd) => data_cmd::run_dataset(cmd),
+        Command::Viz(args) => viz_cmd::run(args),
         Command::Import(cmd) => data_cmd::run_import(cmd),
         Command::Reward(args) => reward_cmd::run(args),
         Command::Train(args) => train_cmd::run(args),
