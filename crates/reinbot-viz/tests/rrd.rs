@@ -14,11 +14,14 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// `target/rerun-venv/bin/python`, made on first use.
+/// `target/rerun-venv/bin/python`, made on first use (the CLI tests share it: the same
+/// marker says it is complete).
 fn rerun_python() -> PathBuf {
     let venv = repo().join("target/rerun-venv");
     let python = venv.join("bin/python");
-    if !python.exists() {
+    let done = venv.join(".installed");
+    if !done.exists() {
+        let _ = std::fs::remove_dir_all(&venv);
         let ok = Command::new("python3")
             .args(["-m", "venv"])
             .arg(&venv)
@@ -26,13 +29,14 @@ fn rerun_python() -> PathBuf {
             .expect("python3")
             .success();
         assert!(ok, "python3 -m venv {} failed", venv.display());
+        let pin = format!("rerun-sdk=={RERUN_SDK_VERSION}");
         let ok = Command::new(venv.join("bin/pip"))
-            .args(["install", "--quiet"])
-            .arg(format!("rerun-sdk=={RERUN_SDK_VERSION}"))
+            .args(["install", "--quiet", &pin])
             .status()
             .expect("pip")
             .success();
-        assert!(ok, "pip install rerun-sdk=={RERUN_SDK_VERSION} failed");
+        assert!(ok, "pip install {pin} failed");
+        std::fs::write(&done, &pin).expect("venv marker");
     }
     python
 }

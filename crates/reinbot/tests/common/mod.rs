@@ -9,11 +9,17 @@ pub fn repo() -> PathBuf {
 }
 
 /// `target/NAME/bin/python`, creating the virtual environment and running `pip install
-/// PIP_ARGS` into it on first use.
+/// PIP_ARGS` into it on first use. Tests of one binary run on several threads: one installs
+/// while the others wait, and a marker written after pip succeeds tells a finished
+/// environment from one that an interrupted run left half-made.
 pub fn python_venv(name: &str, pip_args: &[&str]) -> PathBuf {
+    static INSTALLING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = INSTALLING.lock().unwrap_or_else(|e| e.into_inner());
     let venv = repo().join("target").join(name);
     let python = venv.join("bin/python");
-    if !python.exists() {
+    let done = venv.join(".installed");
+    if !done.exists() {
+        let _ = std::fs::remove_dir_all(&venv);
         let ok = Command::new("python3")
             .args(["-m", "venv"])
             .arg(&venv)
@@ -29,6 +35,7 @@ pub fn python_venv(name: &str, pip_args: &[&str]) -> PathBuf {
             .expect("pip")
             .success();
         assert!(ok, "pip install {pip_args:?} failed");
+        std::fs::write(&done, pip_args.join(" ")).expect("venv marker");
     }
     python
 }
