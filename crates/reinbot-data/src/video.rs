@@ -9,6 +9,14 @@ use reinbot_core::{Image, VideoCodec};
 
 use crate::{DataError, io_error};
 
+/// Whether an `ffmpeg` program on the PATH runs (what reading and writing video needs).
+pub fn ffmpeg_available() -> bool {
+    Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
 /// Decodes every frame of `path` to RGB at `width`×`height` with `ffmpeg` from the PATH.
 pub fn decode(path: &Path, width: u32, height: u32) -> Result<Vec<Image>, DataError> {
     decode_with("ffmpeg", path, width, height)

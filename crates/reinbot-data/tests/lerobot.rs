@@ -140,16 +140,9 @@ fn the_lerobot_image_fixture_reads_back_exactly() {
     assert_eq!(stats.count, 39);
 }
 
-fn ffmpeg_available() -> bool {
-    std::process::Command::new("ffmpeg")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
-
 #[test]
 fn the_lerobot_video_fixture_decodes_within_the_codec_error() {
-    if !ffmpeg_available() {
+    if !reinbot_data::video::ffmpeg_available() {
         // CI installs ffmpeg (.ci/run); there this test must run.
         assert!(std::env::var_os("CI").is_none(), "ffmpeg is missing on CI");
         eprintln!("skipping: ffmpeg is not installed");

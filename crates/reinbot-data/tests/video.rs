@@ -19,10 +19,7 @@ const CAMERAS: [(&str, u32, u32); 2] = [
 ];
 
 fn ffmpeg_available() -> bool {
-    let ok = std::process::Command::new("ffmpeg")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success());
+    let ok = reinbot_data::video::ffmpeg_available();
     // CI installs ffmpeg (.ci/run); there these tests must run.
     assert!(
         ok || std::env::var_os("CI").is_none(),

@@ -132,6 +132,11 @@ pub trait StepRecorder {
     /// Chain `chain`'s subtask `task` ended, successfully or not; its steps are those since the
     /// chain's previous subtask ended.
     fn subtask_end(&mut self, chain: usize, task: Task, success: bool) -> Result<(), EvalError>;
+    /// Whether the observations passed to `step` for `chain` need their camera images (a blind
+    /// policy's evaluation renders them only for the chains a recorder keeps).
+    fn wants_images(&self, _chain: usize) -> bool {
+        true
+    }
 }
 
 struct Running {
@@ -206,7 +211,7 @@ pub fn evaluate_recorded(
     );
     let started = Instant::now();
     let mut env_steps = 0u64;
-    let needs_images = policy.needs_images() || recorder.is_some();
+    let policy_sees = policy.needs_images();
 
     let begin = |policy: &mut dyn Policy, slot: usize, r: &Running, env: &Env| {
         let task = r.tasks[r.current];
@@ -248,11 +253,21 @@ pub fn evaluate_recorded(
         if active.is_empty() {
             break;
         }
+        let render: Vec<bool> = (0..n_envs)
+            .map(|s| {
+                let recorded = |r: &Running| {
+                    recorder
+                        .as_deref()
+                        .is_some_and(|rec| rec.wants_images(r.chain))
+                };
+                policy_sees || running[s].as_ref().is_some_and(recorded)
+            })
+            .collect();
         let obs: Vec<_> = envs
             .par_iter_mut()
             .enumerate()
             .filter(|(s, _)| running[*s].is_some())
-            .map(|(_, e)| e.observe(needs_images))
+            .map(|(s, e)| e.observe(render[s]))
             .collect();
         let env_refs: Vec<&Env> = active.iter().map(|&s| &envs[s]).collect();
         let mut actions = policy.act(&active, &obs, &env_refs)?;

@@ -320,7 +320,7 @@ fn plan_switch(p: &mut Planner, state: &SceneState, task: Task) -> Result<(), Si
     Ok(())
 }
 
-/// Lift a block from the table.
+/// Lift a block from where it rests (table, cabinet top or drawer).
 fn plan_lift(
     p: &mut Planner,
     state: &SceneState,
@@ -553,7 +553,9 @@ impl Expert {
             MoveSliderLeft | MoveSliderRight => plan_slider(&mut p, &state, task)?,
             TurnOnLed | TurnOffLed => plan_button(&mut p, &state)?,
             TurnOnLightbulb | TurnOffLightbulb => plan_switch(&mut p, &state, task)?,
-            LiftBlockTable(b) => plan_lift(&mut p, &state, &mut rng, b)?,
+            LiftBlockTable(b) | LiftBlockSlider(b) | LiftBlockDrawer(b) => {
+                plan_lift(&mut p, &state, &mut rng, b)?
+            }
             RotateBlockLeft(b) | RotateBlockRight(b) => {
                 plan_rotate(&mut p, &state, task, &mut rng, b)?
             }
@@ -789,12 +791,13 @@ fn drive(
 }
 
 /// Puts the environment in a seeded start state from which `task` can begin. Tasks that start
-/// with a block in hand (placing, stacking) begin after a clean expert lift.
+/// with a block in hand (placing, stacking) begin after a clean expert lift; lifting a block
+/// from the cabinet or the drawer begins after clean experts have put it there.
 pub fn prepare(env: &mut Env, task: Task, seed: u64) -> Result<(), SimError> {
     use rand::seq::IteratorRandom;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let distractors = env.config().variation.distractors as usize;
-    for _ in 0..200 {
+    'draw: for _ in 0..200 {
         let initial =
             crate::state::InitialState::sample(&mut rng, env.config().layout(), distractors);
         env.reset_to(&initial);
@@ -802,30 +805,42 @@ pub fn prepare(env: &mut Env, task: Task, seed: u64) -> Result<(), SimError> {
         if task.precondition_failure(&symbolic).is_none() {
             return Ok(());
         }
-        let needs_block_in_hand = matches!(
-            task,
-            Task::PlaceInDrawer | Task::PlaceInSlider | Task::StackBlock
-        );
-        if !needs_block_in_hand {
-            continue;
-        }
-        let Some(block) = symbolic.free_on_table().choose(&mut rng) else {
-            continue;
+        let setup: Vec<Task> = match task {
+            Task::PlaceInDrawer | Task::PlaceInSlider | Task::StackBlock => {
+                match symbolic.free_on_table().choose(&mut rng) {
+                    Some(block) => vec![Task::LiftBlockTable(block)],
+                    None => continue,
+                }
+            }
+            Task::LiftBlockSlider(b) => vec![Task::LiftBlockTable(b), Task::PlaceInSlider],
+            Task::LiftBlockDrawer(b) => vec![Task::LiftBlockTable(b), Task::PlaceInDrawer],
+            _ => continue,
         };
-        let lift = Task::LiftBlockTable(block);
-        if task.precondition_failure(&lift.effect(&symbolic)).is_some() {
+        let mut planned = symbolic;
+        for &step in &setup {
+            if step.precondition_failure(&planned).is_some() {
+                continue 'draw;
+            }
+            planned = step.effect(&planned);
+        }
+        if task.precondition_failure(&planned).is_some() {
             continue;
         }
-        let lifted = run_expert(
-            env,
-            lift,
-            ExpertStyle::clean(),
-            rng.random(),
-            env.config().ep_len,
-            false,
-            |_, _| {},
-        )?;
-        if lifted.success && task.precondition_failure(&env.state().symbolic()).is_none() {
+        for step in setup {
+            let done = run_expert(
+                env,
+                step,
+                ExpertStyle::clean(),
+                rng.random(),
+                env.config().ep_len,
+                false,
+                |_, _| {},
+            )?;
+            if !done.success {
+                continue 'draw;
+            }
+        }
+        if task.precondition_failure(&env.state().symbolic()).is_none() {
             return Ok(());
         }
     }

@@ -17,9 +17,10 @@
 //!   otherwise collide, slide, topple and fall under rapier's contact solver.
 //! - **Cameras**: a static camera (default 96×96) and a gripper camera (64×64), drawn by
 //!   the software rasterizer in [`render`] (z-buffer, near-plane clipping, flat shading).
-//! - **Tasks**: 27 of CALVIN's 34 task types ([`Task`]), each with an oracle comparing the
+//! - **Tasks**: 33 of CALVIN's 34 task types ([`Task`]), each with an oracle comparing the
 //!   scene at the subtask's start with now, symbolic preconditions and effects, four training
-//!   and two held-out instructions.
+//!   and two held-out instructions. `push_into_drawer` is missing: the drawer here stands on
+//!   the table, so nothing pushed along the table top can fall into it.
 //! - **Experts**: a scripted phase planner per task ([`expert`]) whose demos vary with a seed
 //!   in speed, path directness, pauses and jerkiness, plus Gaussian action noise.
 //! - **Scenes**: four table layouts as CALVIN's environments A–D ([`layout::Layout`], chosen by

@@ -17,6 +17,11 @@ pub enum Task {
     TurnOnLightbulb,
     TurnOffLightbulb,
     LiftBlockTable(BlockId),
+    /// Lift a block from the cabinet top, where `PlaceInSlider` puts it (CALVIN's
+    /// `lift_*_block_slider`).
+    LiftBlockSlider(BlockId),
+    /// Lift a block out of the open drawer (CALVIN's `lift_*_block_drawer`).
+    LiftBlockDrawer(BlockId),
     PlaceInDrawer,
     PlaceInSlider,
     PushBlockLeft(BlockId),
@@ -70,6 +75,10 @@ impl Task {
             v.extend([RotateBlockLeft(b), RotateBlockRight(b)]);
         }
         v.extend([StackBlock, UnstackBlock]);
+        // Added after the others, so that the earlier tasks keep their index (and with it
+        // their seeds in `report::expert_rates`).
+        v.extend(BlockId::ALL.map(LiftBlockSlider));
+        v.extend(BlockId::ALL.map(LiftBlockDrawer));
         v
     }
 
@@ -85,6 +94,8 @@ impl Task {
             TurnOnLightbulb => "turn_on_lightbulb".into(),
             TurnOffLightbulb => "turn_off_lightbulb".into(),
             LiftBlockTable(b) => format!("lift_{}_block_table", b.name()),
+            LiftBlockSlider(b) => format!("lift_{}_block_slider", b.name()),
+            LiftBlockDrawer(b) => format!("lift_{}_block_drawer", b.name()),
             PlaceInDrawer => "place_in_drawer".into(),
             PlaceInSlider => "place_in_slider".into(),
             PushBlockLeft(b) => format!("push_{}_block_left", b.name()),
@@ -113,8 +124,8 @@ impl Task {
     pub fn block(&self) -> Option<BlockId> {
         use Task::*;
         match *self {
-            LiftBlockTable(b) | PushBlockLeft(b) | PushBlockRight(b) | RotateBlockLeft(b)
-            | RotateBlockRight(b) => Some(b),
+            LiftBlockTable(b) | LiftBlockSlider(b) | LiftBlockDrawer(b) | PushBlockLeft(b)
+            | PushBlockRight(b) | RotateBlockLeft(b) | RotateBlockRight(b) => Some(b),
             _ => None,
         }
     }
@@ -217,6 +228,28 @@ impl Task {
                     format!("take the {c} block off the table"),
                     format!("raise the {c} block up"),
                     format!("get hold of the {c} block and hold it up"),
+                ]
+            }
+            LiftBlockSlider(b) => {
+                let c = b.name();
+                [
+                    format!("lift the {c} block from the sliding cabinet"),
+                    format!("pick up the {c} block from the shelf"),
+                    format!("take the {c} block off the cabinet"),
+                    format!("grasp the {c} block on the shelf and lift it"),
+                    format!("raise the {c} block up from the cupboard top"),
+                    format!("get hold of the {c} block on the cabinet and hold it up"),
+                ]
+            }
+            LiftBlockDrawer(b) => {
+                let c = b.name();
+                [
+                    format!("lift the {c} block from the drawer"),
+                    format!("pick up the {c} block in the drawer"),
+                    format!("take the {c} block out of the drawer"),
+                    format!("grasp the {c} block in the drawer and lift it"),
+                    format!("raise the {c} block up out of the drawer"),
+                    format!("get hold of the {c} block inside the drawer and hold it up"),
                 ]
             }
             PlaceInDrawer => s([
@@ -336,6 +369,14 @@ impl Task {
                 hand_free && s.blocks[b.index()] == Place::Table && s.is_clear(b),
                 "needs the block on the table with nothing on it and an empty hand",
             ),
+            LiftBlockSlider(b) => check(
+                hand_free && s.blocks[b.index()] == Place::Shelf && s.is_clear(b),
+                "needs the block on the cabinet with nothing on it and an empty hand",
+            ),
+            LiftBlockDrawer(b) => check(
+                hand_free && s.blocks[b.index()] == Place::Drawer && s.drawer_open,
+                "needs the block in an open drawer and an empty hand",
+            ),
             PlaceInDrawer => check(
                 s.grasped().is_some() && s.drawer_open,
                 "needs a held block and an open drawer",
@@ -365,7 +406,9 @@ impl Task {
             TurnOffLed => n.led = false,
             TurnOnLightbulb => n.bulb = true,
             TurnOffLightbulb => n.bulb = false,
-            LiftBlockTable(b) => n.blocks[b.index()] = Place::Grasped,
+            LiftBlockTable(b) | LiftBlockSlider(b) | LiftBlockDrawer(b) => {
+                n.blocks[b.index()] = Place::Grasped
+            }
             PlaceInDrawer | PlaceInSlider | StackBlock => {
                 if let Some(held) = s.grasped() {
                     n.blocks[held.index()] = match *self {
@@ -397,11 +440,9 @@ impl Task {
             TurnOffLed => start.led && !now.led,
             TurnOnLightbulb => !start.bulb && now.bulb,
             TurnOffLightbulb => start.bulb && !now.bulb,
-            LiftBlockTable(b) => {
-                start.on_table(b)
-                    && now.grasped == Some(b)
-                    && now.block(b).pos.z - start.block(b).pos.z >= LIFT_DELTA
-            }
+            LiftBlockTable(b) => lifted_from(start, now, b, SceneState::on_table),
+            LiftBlockSlider(b) => lifted_from(start, now, b, SceneState::on_shelf),
+            LiftBlockDrawer(b) => lifted_from(start, now, b, SceneState::in_drawer),
             PlaceInDrawer => released_where(start, now, |s, b| s.in_drawer(b)),
             PlaceInSlider => released_where(start, now, |s, b| s.on_shelf(b)),
             PushBlockLeft(b) | PushBlockRight(b) => {
@@ -445,6 +486,18 @@ impl Task {
             }),
         }
     }
+}
+
+/// `b` started at the place `was_at` tests and is now held at least `LIFT_DELTA` higher.
+fn lifted_from(
+    start: &SceneState,
+    now: &SceneState,
+    b: BlockId,
+    was_at: impl Fn(&SceneState, BlockId) -> bool,
+) -> bool {
+    was_at(start, b)
+        && now.grasped == Some(b)
+        && now.block(b).pos.z - start.block(b).pos.z >= LIFT_DELTA
 }
 
 fn released_where(

@@ -218,3 +218,43 @@ fn a_failure_script_starts_like_the_expert_and_then_departs() {
     let sibling = record(Some(FailureMode::Sibling));
     assert_ne!(sibling[..20], expert[..20]);
 }
+
+#[test]
+fn a_block_lifted_from_the_cabinet_or_the_drawer_starts_there_and_is_no_table_lift() {
+    use reinbot_sim::{BlockId, ChainSampler, Place};
+    for (task, place) in [
+        (Task::LiftBlockSlider(BlockId::Blue), Place::Shelf),
+        (Task::LiftBlockDrawer(BlockId::Pink), Place::Drawer),
+    ] {
+        for seed in 0..3 {
+            let mut env = Env::new(SimConfig::default()).unwrap();
+            prepare(&mut env, task, seed).unwrap();
+            let start = env.state();
+            let b = task.block().unwrap();
+            assert_eq!(start.symbolic().blocks[b.index()], place, "{}", task.name());
+            let ep = run_expert(
+                &mut env,
+                task,
+                ExpertStyle::clean(),
+                seed,
+                240,
+                true,
+                |_, _| {},
+            )
+            .unwrap();
+            assert!(ep.success, "{} seed {seed}", task.name());
+            let now = env.state();
+            assert!(!Task::LiftBlockTable(b).success(&start, &now));
+            assert_eq!(now.grasped, Some(b));
+        }
+    }
+    // The default chains draw them once a block has been put away earlier in the chain.
+    let sampler = ChainSampler::new(0, 0);
+    let names: Vec<String> = (0..300).flat_map(|i| sampler.chain(i).tasks).collect();
+    for kind in ["_block_slider", "_block_drawer"] {
+        assert!(
+            names.iter().any(|n| n.ends_with(kind)),
+            "no lift{kind} in 300 chains"
+        );
+    }
+}

@@ -149,12 +149,18 @@ fn dimension_names(key: &str, dim: usize, given: &[String]) -> Vec<String> {
     (0..dim).map(|i| i.to_string()).collect()
 }
 
-fn set_time(rec: &rerun::RecordingStream, t: usize, fps: u32) {
+/// Puts the recording at step `t` on both timelines (frames, and seconds at `fps`).
+pub fn set_time(rec: &rerun::RecordingStream, t: usize, fps: u32) {
     rec.set_time_sequence(FRAME_TIMELINE, t as i64);
     rec.set_duration_secs(TIME_TIMELINE, t as f64 / fps.max(1) as f64);
 }
 
-fn log_image(rec: &rerun::RecordingStream, entity: &str, image: &Image) -> Result<(), VizError> {
+/// Logs an RGB frame as an image at `entity`.
+pub fn log_image(
+    rec: &rerun::RecordingStream,
+    entity: &str,
+    image: &Image,
+) -> Result<(), VizError> {
     rec.log(
         entity,
         &rerun::Image::from_rgb24(image.data.clone(), [image.width, image.height]),

@@ -145,18 +145,13 @@ impl EvalRecorder {
         };
         let rec = &c.rec;
         let err = |e: rerun::RecordingStreamError| e.to_string();
-        rec.set_time_sequence(reinbot_viz::FRAME_TIMELINE, c.step as i64);
-        rec.set_duration_secs(reinbot_viz::TIME_TIMELINE, c.step as f64 / self.fps as f64);
+        reinbot_viz::set_time(rec, c.step, self.fps);
         for (entity, image) in [
             ("cameras/static", &obs.rgb_static),
             ("cameras/gripper", &obs.rgb_gripper),
         ] {
             if let Some(img) = image {
-                rec.log(
-                    entity,
-                    &rerun::Image::from_rgb24(img.data.clone(), [img.width, img.height]),
-                )
-                .map_err(err)?;
+                reinbot_viz::log_image(rec, entity, img).map_err(|e| e.to_string())?;
             }
         }
         rec.log(
@@ -220,6 +215,10 @@ impl reinbot_eval::StepRecorder for EvalRecorder {
         if let Err(e) = self.log_step(chain, obs, action, plan) {
             self.error = Some(e);
         }
+    }
+
+    fn wants_images(&self, chain: usize) -> bool {
+        chain < self.chains
     }
 
     fn subtask_end(

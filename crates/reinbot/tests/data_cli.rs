@@ -178,10 +178,7 @@ fn shards_of_collect_and_reward_merge_into_the_unsharded_dataset_byte_for_byte()
 }
 
 fn ffmpeg_available() -> bool {
-    let ok = Command::new("ffmpeg")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success());
+    let ok = reinbot_data::video::ffmpeg_available();
     // CI installs ffmpeg (.ci/run); there this test must run.
     assert!(
         ok || std::env::var_os("CI").is_none(),
