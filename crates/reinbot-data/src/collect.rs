@@ -12,7 +12,7 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use reinbot_core::{FailureMode, SceneName, Shard};
+use reinbot_core::{FailureMode, Preset, SceneName, Shard, Variant};
 use reinbot_sim::{
     ACTION_DIM, ChainSampler, Env, ExpertEpisode, ExpertStyle, Observation, SimConfig, Task,
     prepare, run_expert, run_failure,
@@ -81,6 +81,92 @@ pub struct Recipe {
     /// expert demonstrations.
     #[serde(default = "default_annotated")]
     pub annotated: Vec<Source>,
+    /// A learned policy's noisy rollouts as the low-quality part (the paper's CALVIN setting):
+    /// a weak policy trained briefly on the parts above, rolled out through chains. Collected by
+    /// `reinbot collect` and the studies (`reinbot_study::collect_recipe`), which can train;
+    /// [`collect`] itself writes the parts above only.
+    #[serde(default)]
+    pub policy_rollouts: Option<PolicyRollouts>,
+}
+
+/// How a recipe's policy rollouts are made: which policy is trained on the recipe's other parts,
+/// and how it acts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyRollouts {
+    /// Network size of the weak policy.
+    #[serde(default = "default_rollout_preset")]
+    pub preset: Preset,
+    /// What it is (the paper's rollouts came from RoboFlamingo, an imitation policy).
+    #[serde(default = "default_rollout_variant")]
+    pub variant: Variant,
+    /// Training steps: few, so that the policy is weak.
+    pub train_steps: usize,
+    #[serde(default = "default_rollout_batch")]
+    pub batch: usize,
+    /// Model camera keys it sees, or `["none"]` for proprio + language (empty: every camera).
+    #[serde(default)]
+    pub cameras: Vec<String>,
+    /// Where it acts (the paper: the evaluation scene D).
+    #[serde(default = "default_rollout_scene")]
+    pub scene: SceneName,
+    /// Chains per noise level; each subtask of a chain is one unannotated `rollout` episode,
+    /// failures kept.
+    pub chains: usize,
+    #[serde(default = "default_rollout_noise")]
+    pub noise_levels: Vec<f32>,
+    /// Steps per subtask before it counts as failed.
+    #[serde(default = "default_rollout_ep_len")]
+    pub ep_len: u32,
+}
+
+impl PolicyRollouts {
+    fn validate(&self) -> Result<(), DataError> {
+        let field = |name: &str, why: &str| {
+            Err(DataError::Invalid(format!(
+                "recipe field `policy_rollouts.{name}`: {why}"
+            )))
+        };
+        if self.train_steps == 0 || self.batch == 0 {
+            return field("train_steps` / `batch", "must be at least 1");
+        }
+        if self.chains == 0 || self.ep_len == 0 {
+            return field("chains` / `ep_len", "must be at least 1");
+        }
+        if self.noise_levels.is_empty() {
+            return field(
+                "noise_levels",
+                "give at least one level, e.g. [0.05, 0.1, 0.15]",
+            );
+        }
+        if let Some(n) = self
+            .noise_levels
+            .iter()
+            .find(|n| !(n.is_finite() && **n >= 0.0))
+        {
+            return field("noise_levels", &format!("{n} is not a finite number ≥ 0"));
+        }
+        Ok(())
+    }
+}
+
+fn default_rollout_preset() -> Preset {
+    Preset::Tiny
+}
+fn default_rollout_variant() -> Variant {
+    Variant::Gr1
+}
+fn default_rollout_batch() -> usize {
+    32
+}
+fn default_rollout_scene() -> SceneName {
+    SceneName::D
+}
+fn default_rollout_noise() -> Vec<f32> {
+    vec![0.05, 0.1, 0.15]
+}
+fn default_rollout_ep_len() -> u32 {
+    240
 }
 
 fn default_sloppiness() -> f32 {
@@ -120,6 +206,7 @@ impl Recipe {
             play_chains: 0,
             play_episode_len: default_play_len(),
             annotated: default_annotated(),
+            policy_rollouts: None,
         };
         match name {
             "tiny" => Some(Recipe {
@@ -173,6 +260,30 @@ impl Recipe {
                 annotated: vec![Source::Expert, Source::Failed],
                 ..base
             }),
+            // The paper's CALVIN setting at 2-core size (recipes/calvin.toml is this recipe
+            // written out): annotated clean demos and annotated windows of expert chains, and
+            // unannotated play, in scenes A, B and C over all tasks; as the low-quality part, a
+            // weak imitation policy trained briefly on them acts through chains in scene D under
+            // action noise 0.05 / 0.1 / 0.15, every subtask kept unannotated, failures included.
+            "calvin" => Some(Recipe {
+                scenes: vec![SceneName::A, SceneName::B, SceneName::C],
+                expert_per_task: 1,
+                expert_chains: 6,
+                sloppiness: 0.2,
+                play_chains: 6,
+                policy_rollouts: Some(PolicyRollouts {
+                    preset: Preset::Tiny,
+                    variant: Variant::Gr1,
+                    train_steps: 1500,
+                    batch: 32,
+                    cameras: vec!["none".into()],
+                    scene: SceneName::D,
+                    chains: 100,
+                    noise_levels: default_rollout_noise(),
+                    ep_len: 160,
+                }),
+                ..base
+            }),
             "paper" => Some(Recipe {
                 expert_per_task: 50,
                 noisy_per_task: 10,
@@ -183,7 +294,8 @@ impl Recipe {
         }
     }
 
-    pub const BUILTIN: [&'static str; 5] = ["tiny", "demo", "articulated", "two_mode", "paper"];
+    pub const BUILTIN: [&'static str; 6] =
+        ["tiny", "demo", "articulated", "two_mode", "calvin", "paper"];
 
     /// A built-in recipe by name, else a recipe TOML file.
     pub fn load(name_or_path: &str) -> Result<Recipe, DataError> {
@@ -238,6 +350,9 @@ impl Recipe {
             return Err(DataError::Invalid(
                 "recipe field `play_episode_len`: must be at least 1".into(),
             ));
+        }
+        if let Some(p) = &self.policy_rollouts {
+            p.validate()?;
         }
         let (clean, low) = (self.scene_list().len(), self.low_quality_scene_list().len());
         let per_task = [

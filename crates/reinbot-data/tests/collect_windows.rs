@@ -191,6 +191,8 @@ fn the_articulated_recipe_file_is_the_builtin_written_out() {
     assert_eq!(file, Recipe::builtin("articulated").unwrap());
     let demo = Recipe::from_toml(&path.with_file_name("demo.toml")).unwrap();
     assert_eq!(demo, Recipe::builtin("demo").unwrap());
+    let calvin = Recipe::from_toml(&path.with_file_name("calvin.toml")).unwrap();
+    assert_eq!(calvin, Recipe::builtin("calvin").unwrap());
     // Its tasks make CALVIN chains of five (eight categories).
     let tasks = file.task_list().unwrap();
     let categories: std::collections::BTreeSet<String> =

@@ -5,13 +5,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use reinbot_data::collect::{Recipe, collect};
+use reinbot_data::collect::Recipe;
 use reinbot_reward::dataset::{CONFIG_FILE, reward_dataset};
 use reinbot_reward::reward::RewardConfig;
 
 use crate::StudyError;
 
-fn bar(show: bool, stage: &str) -> ProgressBar {
+pub(crate) fn bar(show: bool, stage: &str) -> ProgressBar {
     if !show {
         return ProgressBar::hidden();
     }
@@ -46,13 +46,8 @@ pub fn prepare_dataset(
     if rewarded_already(data, force) {
         return Ok(data.to_path_buf());
     }
-    let b = bar(progress, "collect");
     let t = Instant::now();
-    let s = collect(recipe, data, 0, true, &|d, n| {
-        b.set_length(n as u64);
-        b.set_position(d as u64);
-    })?;
-    b.finish_and_clear();
+    let s = crate::recipe::collect_recipe(recipe, data, 0, true, None, progress)?;
     tracing::info!(
         "collected {} episodes ({} frames) in {:.0} s",
         s.written.episodes,

@@ -10,6 +10,7 @@
 
 mod dataset;
 mod figures;
+mod recipe;
 pub mod returns;
 pub mod rows;
 mod seeds;
@@ -26,6 +27,7 @@ use reinbot_sim::config::SimConfig;
 use serde::Serialize;
 
 pub use dataset::prepare_dataset;
+pub use recipe::{RecipeSummary, collect_recipe};
 pub use rows::{Row, demo_rows, fig3_rows, fig5_rows, table1_rows, table2_rows, two_mode_rows};
 pub use seeds::{SeededOutcome, SeededRow, run_seeded_study};
 pub use sweep::{Fig3Outcome, SweepPoint, run_fig3};

@@ -13,7 +13,8 @@ use reinbot_data::video::VideoOptions;
 
 #[derive(Args)]
 pub struct CollectArgs {
-    /// A built-in recipe (tiny, demo, articulated, two_mode, paper) or a recipe TOML file.
+    /// A built-in recipe (tiny, demo, articulated, two_mode, calvin, paper) or a recipe TOML
+    /// file. `calvin` also trains a weak policy on its demos and adds its noisy rollouts in D.
     #[arg(long, default_value = "demo", conflicts_with = "policy")]
     recipe: String,
     /// Instead of a recipe: roll out this trained run (or model directory) through chains,
@@ -206,6 +207,9 @@ pub fn run_collect(args: CollectArgs) -> Result<()> {
     if let Some(s) = args.seed {
         recipe.seed = s;
     }
+    if recipe.policy_rollouts.is_some() {
+        return run_recipe_with_rollouts(&args, &recipe);
+    }
     let bar = count_bar("collect", "jobs");
     let summary = reinbot_data::collect::collect_shard(
         &recipe,
@@ -235,6 +239,55 @@ pub fn run_collect(args: CollectArgs) -> Result<()> {
             summary.frames_per_s
         );
     }
+    Ok(())
+}
+
+/// A recipe with `policy_rollouts` (e.g. `calvin`): its demos, a weak policy trained on them,
+/// that policy's noisy rollouts, merged.
+fn run_recipe_with_rollouts(args: &CollectArgs, recipe: &Recipe) -> Result<()> {
+    if args.shard.is_some() {
+        anyhow::bail!(
+            "--shard: recipe `{}` trains a policy on all of its demos before the rollouts, so it \
+             cannot be split; collect it whole, or shard a copy without `policy_rollouts` and \
+             add `reinbot collect --policy` rollouts with `reinbot dataset merge`",
+            args.recipe
+        );
+    }
+    let s = reinbot_study::collect_recipe(
+        recipe,
+        &args.out,
+        args.workers,
+        args.force,
+        args.video.options(),
+        !args.json,
+    )
+    .with_context(|| {
+        format!(
+            "collecting recipe `{}` into {}",
+            args.recipe,
+            args.out.display()
+        )
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+        return Ok(());
+    }
+    let rollouts = s.rollouts.as_ref().map_or(0, |r| r.written.episodes);
+    let succeeded = s.rollouts.as_ref().map_or(0, |r| r.successes);
+    println!(
+        "wrote {}: {} episodes ({} from the recipe's parts, {} rollouts of the weak policy, {} of them \
+         successes), {} frames in {:.1} s; weak policy: {}",
+        args.out.display(),
+        s.written.episodes,
+        s.demos.written.episodes,
+        rollouts,
+        succeeded,
+        s.written.frames,
+        s.seconds,
+        s.weak_policy
+            .as_ref()
+            .map_or("-".into(), |p| p.display().to_string())
+    );
     Ok(())
 }
 

@@ -237,3 +237,89 @@ fn collect_video_then_reward_keeps_the_video_files_and_convert_goes_back_to_png(
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--video"));
 }
+
+/// A small `calvin`-style recipe: demos in A and B, a weak policy trained on them, its rollouts.
+const ROLLOUT_RECIPE: &str = r#"
+tasks = ["open_drawer", "close_drawer", "move_slider_left", "move_slider_right",
+         "turn_on_led", "turn_off_led", "turn_on_lightbulb", "turn_off_lightbulb"]
+scenes = ["A", "B"]
+expert_per_task = 1
+expert_chains = 1
+play_chains = 1
+play_episode_len = 60
+
+[policy_rollouts]
+train_steps = 20
+batch = 8
+cameras = ["none"]
+scene = "D"
+chains = 3
+noise_levels = [0.1, 0.5]
+ep_len = 40
+"#;
+
+#[test]
+fn a_recipe_with_policy_rollouts_trains_a_weak_policy_and_adds_its_unannotated_rollouts_in_d() {
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = dir.path().join("mixed.toml");
+    std::fs::write(&recipe, ROLLOUT_RECIPE).unwrap();
+    let out = dir.path().join("mixed");
+    let collect = |extra: &[&str]| {
+        let mut args = vec![
+            "collect",
+            "--recipe",
+            recipe.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        reinbot(&args)
+    };
+    let o = collect(&["--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rollouts = s["rollouts"]["episodes"].as_u64().unwrap();
+    // One pass of 3 chains per noise level; a chain ends at its first failed subtask.
+    assert!(rollouts >= 6, "{rollouts} rollout episodes");
+    assert_eq!(
+        s["episodes"].as_u64().unwrap(),
+        s["demos"]["episodes"].as_u64().unwrap() + rollouts
+    );
+
+    let o = reinbot(&["dataset", "info", out.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["sources"]["rollout"].as_u64().unwrap(), rollouts);
+    assert_eq!(v["annotated"]["rollout"].as_u64().unwrap(), 0);
+    assert_eq!(
+        v["annotated"]["expert"], v["sources"]["expert"],
+        "the clean demos keep their instructions"
+    );
+    let parts = v["parts"].as_array().unwrap();
+    let scenes_of = |source: &str| -> Vec<&str> {
+        parts
+            .iter()
+            .filter(|p| p["source"] == source)
+            .map(|p| p["scene"].as_str().unwrap())
+            .collect()
+    };
+    assert_eq!(scenes_of("rollout"), ["D"]);
+    assert_eq!(scenes_of("expert"), ["A", "B"]);
+
+    // The weak policy is kept beside the dataset; the parts are gone.
+    assert!(dir.path().join("mixed.weak_policy/model").is_dir());
+    assert!(!dir.path().join("mixed.parts").exists());
+    // Again without --force: refused, and the dataset survives.
+    let o = collect(&[]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    assert!(
+        reinbot(&["dataset", "info", out.to_str().unwrap()])
+            .status
+            .success()
+    );
+    // It cannot be sharded: the policy needs all the demos.
+    let o = collect(&["--force", "--shard", "0/2"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot be split"));
+}
