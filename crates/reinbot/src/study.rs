@@ -14,7 +14,7 @@ pub struct StudyArgs {
     /// Output folder (dataset, runs, tables, plots).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Data recipe: tiny, demo, articulated, two_mode, paper or a TOML file.
+    /// Data recipe: tiny, demo, articulated, two_mode, calvin, paper or a TOML file.
     #[arg(long, default_value = "demo")]
     pub recipe: String,
     /// Train on this dataset (e.g. recipe demos merged with `collect --policy` rollouts;
