@@ -39,7 +39,7 @@ pub struct EvalConfig {
     pub gifs: usize,
     pub gif_dir: Option<PathBuf>,
     pub progress: bool,
-    /// Draw chains from these tasks only (empty: all 27), e.g. the tasks a dataset covers.
+    /// Draw chains from these tasks only (empty: all of them), e.g. the tasks a dataset covers.
     #[serde(default)]
     pub tasks: Vec<String>,
     /// Tasks per chain: 5 in the CALVIN protocol; 1 measures single-task success.

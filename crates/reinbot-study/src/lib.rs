@@ -251,7 +251,7 @@ pub fn run_study(
         "# {title}\n\n{}, tasks: {}, seed {}; {seconds:.0} s in all (`{}`).\n\n{}",
         settings(cfg),
         if tasks.is_empty() {
-            "all 27".to_string()
+            format!("all {}", reinbot_sim::Task::all().len())
         } else {
             tasks.join(", ")
         },

@@ -8,7 +8,7 @@ use reinbot_study::subgoals::score_subgoals;
 fn clean_demonstrations_keep_90_percent_of_their_phase_boundaries() {
     let s = &score_subgoals(&SubgoalConfig::default(), &[0.0], 4, 0.5, 2, 0).unwrap()[0];
     eprintln!("{s:?}");
-    assert_eq!(s.episodes, 27 * 4);
+    assert_eq!(s.episodes, reinbot_sim::Task::all().len() * 4);
     assert!(s.recall >= 0.9, "recall {:.3}", s.recall);
     assert!(s.precision >= 0.75, "precision {:.3}", s.precision);
 }

@@ -39,7 +39,7 @@ pub struct EvalArgs {
     /// re-planning every step stalls where the data pauses).
     #[arg(long, value_enum, default_value_t = ChunkExecution::Ensemble)]
     pub execution: ChunkExecution,
-    /// Draw chains from these tasks only (comma-separated; default: all 27).
+    /// Draw chains from these tasks only (comma-separated; default: all 33).
     #[arg(long, value_delimiter = ',')]
     pub tasks: Vec<String>,
     /// Tasks per chain (CALVIN: 5; 1 gives single-task success rates).

@@ -58,7 +58,7 @@ pub struct StudyArgs {
     #[arg(long, value_enum, default_value_t = ChunkExecution::Ensemble)]
     pub execution: ChunkExecution,
     /// Collect and evaluate these tasks only (comma-separated; default: the recipe's, else
-    /// all 27). Chains of five need at least five task categories.
+    /// all 33). Chains of five need at least five task categories.
     #[arg(long, value_delimiter = ',')]
     pub tasks: Vec<String>,
     /// Run only the rows whose name contains one of these (case-insensitive), separated by
