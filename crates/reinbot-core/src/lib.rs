@@ -22,7 +22,7 @@ pub use shard::Shard;
 pub use vocab::{
     AdvantageSignal, CameraRole, ChunkExecution, FailureMode, PerComponent, Preset,
     RewardComponent, RewardMode, RewardPreset, RtgConditioning, RtgScale, RwrWeighting, SceneName,
-    Source, Stage, Suite, UnknownName, Variant, VideoCodec,
+    Source, Stage, SubgoalSource, Suite, UnknownName, Variant, VideoCodec,
 };
 
 /// Errors from writing images.

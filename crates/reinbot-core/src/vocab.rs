@@ -215,6 +215,15 @@ vocabulary! {
     "reward preset", pub enum RewardPreset {
         Paper = "paper": "the paper's weights (0.1, 0.1, 0.01, 0.1), r3 on per-step differences",
         Ranked = "ranked": "ours: r3 in physical units, completion weighted 1.0, so the return ranks behaviour within a task",
+        Reference = "reference": "ours: `ranked`, with r1's targets and r2's count taken from the nearest clean expert demo of the same task",
+    }
+}
+
+vocabulary! {
+    /// Where the sub-goals that r1 scores against and r2 counts come from.
+    "sub-goal source", pub enum SubgoalSource {
+        Own = "own": "detected in the episode itself (the paper): any trajectory achieves its own sub-goals",
+        Reference = "reference": "the keyframes of the nearest clean expert demo of the same task and scene, reached in order (ours); episodes without one use their own",
     }
 }
 
@@ -232,6 +241,13 @@ impl RtgConditioning {
     /// Whether the action decoder reads a value (a return or an outcome) besides ĝ_hidden.
     pub const fn reads_value(self) -> bool {
         !matches!(self, RtgConditioning::Hidden)
+    }
+}
+
+impl Default for SubgoalSource {
+    /// The paper's.
+    fn default() -> Self {
+        SubgoalSource::Own
     }
 }
 

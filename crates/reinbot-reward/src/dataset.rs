@@ -15,8 +15,10 @@ use reinbot_data::{Column, DataError, Episode};
 use serde::Serialize;
 use serde_json::json;
 
+use crate::reference::{Keyframes, ReferenceDemo, References};
 use crate::reward::{
-    EpisodeRewards, RewardConfig, RewardMode, Trajectory, episode_rewards, rtg_for_mode, weighted,
+    EpisodeRewards, RewardConfig, RewardMode, SubgoalSource, Trajectory, episode_rewards,
+    normalised_states, own_subgoals, rtg_for_mode, weighted,
 };
 
 /// Columns the reward pass adds.
@@ -49,15 +51,43 @@ fn rows(col: &Column) -> Vec<Vec<f32>> {
     (0..col.len()).map(|t| col.row(t)).collect()
 }
 
-/// Rewards of one dataset episode.
-pub fn rewards_of(
-    ep: &Episode,
-    fps: f32,
-    mean: &[f32],
-    std: &[f32],
-    cfg: &RewardConfig,
-    file: &str,
-) -> Result<EpisodeRewards, RewardError> {
+/// What the reward pass reads of every episode besides the episode: the dataset's frame rate
+/// and state normalisation, and (with reference sub-goals) its clean demos' keyframes.
+pub struct RewardContext {
+    pub fps: f32,
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    pub references: References,
+    /// Where errors say the data came from.
+    pub file: String,
+}
+
+impl RewardContext {
+    /// From the whole dataset at `root`, so that every shard of it is rewarded alike.
+    pub fn of(
+        ds: &LeRobotDataset,
+        root: &Path,
+        cfg: &RewardConfig,
+        pool: &rayon::ThreadPool,
+    ) -> Result<Self, RewardError> {
+        let (mean, std) = state_normalisation(ds, root)?;
+        let mut ctx = Self {
+            fps: ds.fps() as f32,
+            mean,
+            std,
+            references: References::default(),
+            file: root.join("data").display().to_string(),
+        };
+        ctx.references = references(ds, &ctx, cfg, pool)?;
+        Ok(ctx)
+    }
+}
+
+/// Per-step rows of one column.
+type Rows = Vec<Vec<f32>>;
+
+/// An episode's state and action rows.
+fn state_action_rows(ep: &Episode, file: &str) -> Result<(Rows, Rows), RewardError> {
     let state = ep.columns.get(STATE).ok_or_else(|| RewardError::Missing {
         file: file.into(),
         what: format!("a `{STATE}` (proprio) column"),
@@ -66,19 +96,96 @@ pub fn rewards_of(
         file: file.into(),
         what: format!("an `{ACTION}` column"),
     })?;
+    Ok((rows(state), rows(action)))
+}
+
+/// Rewards of dataset episode `index`.
+pub fn rewards_of(
+    ep: &Episode,
+    index: usize,
+    ctx: &RewardContext,
+    cfg: &RewardConfig,
+) -> Result<EpisodeRewards, RewardError> {
     // A state-only dataset (e.g. Meta-World without rendering) keeps r1's proprio term alone.
-    let (states, actions) = (rows(state), rows(action));
+    let (states, actions) = state_action_rows(ep, &ctx.file)?;
     let cameras: Vec<&[reinbot_core::Image]> = ep.images.values().map(|v| v.as_slice()).collect();
-    let traj = Trajectory {
+    let mut traj = Trajectory {
         states: &states,
         actions: &actions,
         cameras,
         success: ep.meta.success,
-        fps,
-        state_mean: mean,
-        state_std: std,
+        fps: ctx.fps,
+        state_mean: &ctx.mean,
+        state_std: &ctx.std,
+        reference: None,
     };
+    if cfg.subgoal_source == SubgoalSource::Reference && !states.is_empty() {
+        let start = &normalised_states(&Trajectory {
+            states: &states[..1],
+            cameras: Vec::new(),
+            ..traj
+        })[0];
+        traj.reference = ctx
+            .references
+            .nearest(index, &ep.meta.sim_task, ep.meta.scene, start);
+    }
     Ok(episode_rewards(&traj, cfg))
+}
+
+/// The dataset's reference demos ([`References::serves`]) with their own sub-goals as
+/// keyframes; none unless `cfg` takes sub-goals from references.
+pub fn references(
+    ds: &LeRobotDataset,
+    ctx: &RewardContext,
+    cfg: &RewardConfig,
+    pool: &rayon::ThreadPool,
+) -> Result<References, RewardError> {
+    if cfg.subgoal_source != SubgoalSource::Reference {
+        return Ok(References::default());
+    }
+    let candidates: Vec<usize> = (0..ds.num_episodes())
+        .filter(|&e| References::serves(&ds.episode_meta(e)))
+        .collect();
+    let demos: Vec<Option<ReferenceDemo>> = pool.install(|| {
+        candidates
+            .par_iter()
+            .map(|&e| {
+                let ep = ds.read_episode(e)?;
+                let (states, actions) = state_action_rows(&ep, &ctx.file)?;
+                if states.is_empty() {
+                    return Ok(None);
+                }
+                let norm = normalised_states(&Trajectory {
+                    states: &states,
+                    actions: &actions,
+                    cameras: Vec::new(),
+                    success: true,
+                    fps: ctx.fps,
+                    state_mean: &ctx.mean,
+                    state_std: &ctx.std,
+                    reference: None,
+                });
+                let keys = own_subgoals(&states, &actions, ctx.fps, &cfg.subgoals);
+                Ok(Some(ReferenceDemo {
+                    episode: e,
+                    task: ep.meta.sim_task.clone(),
+                    scene: ep.meta.scene,
+                    start: norm[0].clone(),
+                    keyframes: Keyframes {
+                        states: keys.iter().map(|k| norm[*k].clone()).collect(),
+                        frames: ep
+                            .images
+                            .values()
+                            .map(|v| keys.iter().map(|k| v[*k].clone()).collect())
+                            .collect(),
+                    },
+                }))
+            })
+            .collect::<Result<_, RewardError>>()
+    })?;
+    Ok(References {
+        demos: demos.into_iter().flatten().collect(),
+    })
 }
 
 /// Adds the reward columns to an episode.
@@ -240,12 +347,10 @@ fn reward_into(
     workers: usize,
     tick: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<RewardSummary, RewardError> {
-    let (mean, std) = state_normalisation(&ds, root)?;
-    let fps = ds.fps() as f32;
     let pool = worker_pool(workers)?;
     let start = std::time::Instant::now();
+    let ctx = RewardContext::of(&ds, root, cfg, &pool)?;
     let mut writer = DatasetWriter::create(out, WriterOptions::like(&ds, overwrite))?;
-    let data_file = root.join("data").display().to_string();
     let episodes: Vec<usize> = shard.range(ds.num_episodes()).collect();
     let n = episodes.len();
     let batch = pool.current_num_threads() * 4;
@@ -256,7 +361,7 @@ fn reward_into(
                 .par_iter()
                 .map(|&i| {
                     let mut ep = ds.read_episode(i)?;
-                    let r = rewards_of(&ep, fps, &mean, &std, cfg, &data_file)?;
+                    let r = rewards_of(&ep, i, &ctx, cfg)?;
                     attach(&mut ep, &r, cfg);
                     Ok(ep)
                 })
@@ -277,7 +382,8 @@ fn reward_into(
         "config": serde_json::to_value(cfg).expect("config serialises"),
         "columns": [COMPONENTS, SUBGOAL_INDEX, IS_SUBGOAL, SPARSE, SUBGOAL_SPARSE, REWARD, RTG, RTG_SPARSE, RTG_SUBGOAL_SPARSE],
         // What the rewards depend on beyond the episode itself: parts of one dataset share it.
-        "state_normalisation": { "mean": mean, "std": std },
+        "state_normalisation": { "mean": ctx.mean, "std": ctx.std },
+        "reference_episodes": ctx.references.demos.iter().map(|d| d.episode).collect::<Vec<_>>(),
     });
     write_reward_meta(
         out,
@@ -439,15 +545,15 @@ pub fn bench(
     let episodes: Vec<Episode> = (0..n)
         .map(|i| ds.read_episode(i))
         .collect::<Result<_, _>>()?;
-    let (mean, std) = state_normalisation(&ds, root)?;
-    let fps = ds.fps() as f32;
     let pool = worker_pool(threads)?;
     let frames: usize = episodes.iter().map(|e| e.len()).sum();
+    let ctx = RewardContext::of(&ds, root, cfg, &pool)?;
     let start = std::time::Instant::now();
     pool.install(|| {
         episodes
             .par_iter()
-            .map(|ep| rewards_of(ep, fps, &mean, &std, cfg, "bench").map(|_| ()))
+            .enumerate()
+            .map(|(i, ep)| rewards_of(ep, i, &ctx, cfg).map(|_| ()))
             .collect::<Result<Vec<()>, _>>()
     })?;
     Ok((frames, frames as f64 / start.elapsed().as_secs_f64()))

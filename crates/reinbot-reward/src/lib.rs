@@ -7,5 +7,6 @@ pub mod metrics;
 pub mod orb;
 pub mod plot;
 pub mod rank;
+pub mod reference;
 pub mod reward;
 pub mod subgoal;

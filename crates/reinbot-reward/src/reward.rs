@@ -2,11 +2,12 @@
 //! baselines of Table 1.
 
 use reinbot_core::vocab::{PerComponent, RewardComponent};
-pub use reinbot_core::{Image, RewardMode};
+pub use reinbot_core::{Image, RewardMode, SubgoalSource};
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::{SsimReference, mse};
 use crate::orb::{Descriptor, OrbConfig, detect_and_describe, orb_match_described};
+use crate::reference::{Keyframes, reach};
 use crate::subgoal::{SubgoalConfig, detect, segment_of};
 
 /// How r4 is paid.
@@ -31,6 +32,9 @@ pub enum SmoothnessUnits {
     Physical,
 }
 
+/// The default [`RewardConfig::reach_tolerance`] (chosen by measurement: docs/DESIGN.md §2).
+pub const REACH_TOLERANCE: f32 = 0.05;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RewardConfig {
@@ -52,6 +56,11 @@ pub struct RewardConfig {
     /// episodes would set the RTG head's scale; capped, a failure under noise still ranks last.
     pub smoothness_cap: f32,
     pub subgoals: SubgoalConfig,
+    /// Where r1's targets and r2's count come from (the paper's: the episode's own sub-goals).
+    pub subgoal_source: SubgoalSource,
+    /// With reference sub-goals: the largest mean squared difference of normalised proprio
+    /// states at which a reference keyframe counts as reached.
+    pub reach_tolerance: f32,
     pub orb: OrbConfig,
 }
 
@@ -66,6 +75,8 @@ impl Default for RewardConfig {
             smoothness: SmoothnessUnits::PerStep,
             smoothness_cap: 0.0,
             subgoals: SubgoalConfig::default(),
+            subgoal_source: SubgoalSource::Own,
+            reach_tolerance: REACH_TOLERANCE,
             orb: OrbConfig::default(),
         }
     }
@@ -84,6 +95,10 @@ impl RewardConfig {
         match preset {
             reinbot_core::RewardPreset::Paper => Self::default(),
             reinbot_core::RewardPreset::Ranked => Self::ranked(),
+            reinbot_core::RewardPreset::Reference => Self {
+                subgoal_source: SubgoalSource::Reference,
+                ..Self::ranked()
+            },
         }
     }
 
@@ -111,6 +126,9 @@ pub struct Trajectory<'a> {
     /// Per state dimension: mean and std used to normalise states for r1.
     pub state_mean: &'a [f32],
     pub state_std: &'a [f32],
+    /// With [`SubgoalSource::Reference`]: the clean demo's keyframes this episode is scored
+    /// against (`None`: its own sub-goals).
+    pub reference: Option<&'a Keyframes>,
 }
 
 /// Per-step rewards of one episode.
@@ -140,78 +158,163 @@ fn normalised(s: &[f32], mean: &[f32], std: &[f32]) -> Vec<f32> {
         .collect()
 }
 
-/// Computes r1..r4, sub-goals and the sparse rewards of one episode.
-pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards {
-    let n = traj.states.len();
-    let [j0, j1] = cfg.subgoals.joints;
-    let joints: Vec<Vec<f32>> = traj
-        .states
-        .iter()
-        .map(|s| s[j0.min(s.len())..j1.min(s.len())].to_vec())
-        .collect();
-    let gripper: Vec<f32> = match cfg.subgoals.gripper {
-        crate::subgoal::GripperSignal::Action(i) => traj
-            .actions
+/// Mean squared difference of two normalised states (r1's proprio term; reaching a keyframe).
+pub(crate) fn state_mse(a: &[f32], b: &[f32]) -> f32 {
+    sq(a.iter().zip(b).map(|(x, y)| x - y)) / a.len().max(1) as f32
+}
+
+/// The episode's own sub-goal steps (the paper's detector on its joints and gripper signal).
+pub fn own_subgoals(
+    states: &[Vec<f32>],
+    actions: &[Vec<f32>],
+    fps: f32,
+    cfg: &SubgoalConfig,
+) -> Vec<usize> {
+    let [j0, j1] = cfg.joints;
+    let gripper: Vec<f32> = match cfg.gripper {
+        crate::subgoal::GripperSignal::Action(i) => actions
             .iter()
             .map(|a| a.get(i).copied().unwrap_or(1.0))
             .collect(),
-        crate::subgoal::GripperSignal::State(i) => traj
-            .states
+        crate::subgoal::GripperSignal::State(i) => states
             .iter()
             .map(|s| s.get(i).copied().unwrap_or(1.0))
             .collect(),
     };
-    let subgoals = detect(&joints, &gripper, traj.fps, &cfg.subgoals);
-    let seg = segment_of(n, &subgoals);
-    let k = subgoals.len().max(1) as f32;
+    detect(&joint_rows(states, j0, j1), &gripper, fps, cfg)
+}
 
-    // Sub-goal frames, described once per segment.
-    let goal_desc: Vec<Vec<(Vec<Descriptor>, usize)>> = traj
-        .cameras
+fn joint_rows(states: &[Vec<f32>], j0: usize, j1: usize) -> Vec<Vec<f32>> {
+    states
+        .iter()
+        .map(|s| s[j0.min(s.len())..j1.min(s.len())].to_vec())
+        .collect()
+}
+
+/// Every state of a trajectory, normalised as r1 compares them.
+pub fn normalised_states(traj: &Trajectory) -> Vec<Vec<f32>> {
+    traj.states
+        .iter()
+        .map(|s| normalised(s, traj.state_mean, traj.state_std))
+        .collect()
+}
+
+/// What each step of an episode is scored against (r1) and how far it has got (r2).
+struct Goals<'a> {
+    /// Per goal: its normalised state, and per camera its image.
+    states: Vec<&'a [f32]>,
+    frames: Vec<Vec<&'a Image>>,
+    /// Per goal: the step of this episode that it is (own sub-goals only).
+    own_step: Vec<Option<usize>>,
+    /// Per step: the goal it is scored against.
+    target: Vec<usize>,
+    /// Per step: r2.
+    progress: Vec<f32>,
+    /// The steps that count as sub-goals (ascending, the last step included).
+    steps: Vec<usize>,
+}
+
+impl<'a> Goals<'a> {
+    /// The paper's: the episode's own sub-goals, each step scored against its segment's end.
+    fn own(traj: &'a Trajectory, norm: &'a [Vec<f32>], cfg: &RewardConfig) -> Self {
+        let n = traj.states.len();
+        let subgoals = own_subgoals(traj.states, traj.actions, traj.fps, &cfg.subgoals);
+        let seg = segment_of(n, &subgoals);
+        let k = subgoals.len().max(1) as f32;
+        Self {
+            states: subgoals.iter().map(|g| norm[*g].as_slice()).collect(),
+            frames: traj
+                .cameras
+                .iter()
+                .map(|frames| subgoals.iter().map(|g| &frames[*g]).collect())
+                .collect(),
+            own_step: subgoals.iter().map(|g| Some(*g)).collect(),
+            progress: seg.iter().map(|s| (s + 1) as f32 / k).collect(),
+            target: seg,
+            steps: subgoals,
+        }
+    }
+
+    /// **Ours**: a clean demo's keyframes, reached in order; a step is scored against the
+    /// first keyframe not reached before it, and r2 counts the keyframes reached.
+    fn reference(norm: &'a [Vec<f32>], kf: &'a Keyframes, cfg: &RewardConfig) -> Self {
+        let n = norm.len();
+        let k = kf.states.len();
+        let reached = reach(norm, &kf.states, cfg.reach_tolerance);
+        let mut steps = reached.steps;
+        if steps.last() != Some(&(n - 1)) {
+            steps.push(n - 1);
+        }
+        Self {
+            states: kf.states.iter().map(|s| s.as_slice()).collect(),
+            frames: kf.frames.iter().map(|f| f.iter().collect()).collect(),
+            own_step: vec![None; k],
+            target: reached.before.iter().map(|b| (*b).min(k - 1)).collect(),
+            progress: reached
+                .before
+                .iter()
+                .map(|b| (b + 1).min(k) as f32 / k as f32)
+                .collect(),
+            steps,
+        }
+    }
+}
+
+/// Computes r1..r4, sub-goals and the sparse rewards of one episode.
+pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards {
+    let n = traj.states.len();
+    let [j0, j1] = cfg.subgoals.joints;
+    let joints = joint_rows(traj.states, j0, j1);
+    let norm = normalised_states(traj);
+    let goals = match traj.reference {
+        // A reference without a keyframe, or with other cameras, cannot score this episode.
+        Some(kf)
+            if cfg.subgoal_source == SubgoalSource::Reference
+                && n > 0
+                && !kf.states.is_empty()
+                && kf.frames.len() == traj.cameras.len() =>
+        {
+            Goals::reference(&norm, kf, cfg)
+        }
+        _ => Goals::own(traj, &norm, cfg),
+    };
+
+    // Goal frames, described once per goal.
+    let goal_desc: Vec<Vec<(Vec<Descriptor>, usize)>> = goals
+        .frames
         .iter()
         .map(|frames| {
-            subgoals
+            frames
                 .iter()
-                .map(|g| {
-                    let (kp, d) = detect_and_describe(&frames[*g], &cfg.orb);
+                .map(|f| {
+                    let (kp, d) = detect_and_describe(f, &cfg.orb);
                     (d, kp.len())
                 })
                 .collect()
         })
         .collect();
-    let goal_ssim: Vec<Vec<SsimReference>> = traj
-        .cameras
+    let goal_ssim: Vec<Vec<SsimReference>> = goals
+        .frames
         .iter()
-        .map(|frames| {
-            subgoals
-                .iter()
-                .map(|g| SsimReference::new(&frames[*g]))
-                .collect()
-        })
-        .collect();
-    let norm: Vec<Vec<f32>> = traj
-        .states
-        .iter()
-        .map(|s| normalised(s, traj.state_mean, traj.state_std))
+        .map(|frames| frames.iter().map(|f| SsimReference::new(f)).collect())
         .collect();
     let cams = traj.cameras.len().max(1) as f32;
 
     let mut components = Vec::with_capacity(n);
     for t in 0..n {
-        let g = subgoals[seg[t]];
+        let g = goals.target[t];
         // r1: sub-goal achievement; each term is a similarity, 1 at the sub-goal itself.
-        let s_mse =
-            sq(norm[t].iter().zip(&norm[g]).map(|(a, b)| a - b)) / norm[t].len().max(1) as f32;
+        let s_mse = state_mse(&norm[t], goals.states[g]);
         let (mut img_mse, mut img_ssim, mut img_orb) = (0.0f32, 0.0f32, 0.0f32);
         for (c, frames) in traj.cameras.iter().enumerate() {
-            let (o, o_star) = (&frames[t], &frames[g]);
+            let (o, o_star) = (&frames[t], goals.frames[c][g]);
             img_mse += (-mse(o, o_star) as f32).exp();
-            img_ssim += (goal_ssim[c][seg[t]].ssim(o) as f32 - 1.0).exp();
-            let orb = if t == g {
+            img_ssim += (goal_ssim[c][g].ssim(o) as f32 - 1.0).exp();
+            let orb = if goals.own_step[g] == Some(t) {
                 1.0
             } else {
                 let (kp, d) = detect_and_describe(o, &cfg.orb);
-                let (gd, gk) = &goal_desc[c][seg[t]];
+                let (gd, gk) = &goal_desc[c][g];
                 orb_match_described(&d, gd, kp.len(), *gk).ratio as f32
             };
             img_orb += (orb - 1.0).exp();
@@ -223,7 +326,7 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
                 (img_mse + img_ssim + img_orb) / cams
             };
         // r2: task progress.
-        let r2 = (seg[t] + 1) as f32 / k;
+        let r2 = goals.progress[t];
         // r3: smoothness, from per-step joint and action differences.
         let qd = |i: usize| -> Vec<f32> {
             match joints.get(i + 1) {
@@ -275,12 +378,12 @@ pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards 
         .map(|t| (traj.success && t + cfg.sparse_steps >= n) as u8 as f32)
         .collect();
     let subgoal_sparse: Vec<f32> = (0..n)
-        .map(|t| sparse[t] + subgoals.contains(&t) as u8 as f32)
+        .map(|t| sparse[t] + goals.steps.contains(&t) as u8 as f32)
         .collect();
     EpisodeRewards {
         components,
-        subgoals,
-        segment: seg.iter().map(|s| s + 1).collect(),
+        segment: goals.target.iter().map(|s| s + 1).collect(),
+        subgoals: goals.steps,
         sparse,
         subgoal_sparse,
     }
@@ -418,6 +521,7 @@ mod tests {
             fps: 10.0,
             state_mean: &MEAN,
             state_std: &STD,
+            reference: None,
         }
     }
 
@@ -484,6 +588,63 @@ mod tests {
         // Sparse: the last 3 steps; sub-goal sparse adds the sub-goals.
         assert_eq!(r.sparse, vec![0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
         assert_eq!(r.subgoal_sparse, vec![0.0, 0.0, 1.0, 1.0, 2.0, 2.0]);
+    }
+
+    #[test]
+    fn reference_subgoals_count_what_is_reached_and_a_stall_reaches_nothing() {
+        let (states, actions, _) = traj_data();
+        let own_cfg = cfg();
+        fn state_only_traj<'a>(states: &'a [Vec<f32>], actions: &'a [Vec<f32>]) -> Trajectory<'a> {
+            Trajectory {
+                cameras: Vec::new(),
+                ..trajectory(states, actions, &[], true)
+            }
+        }
+        // The clean trajectory's own sub-goals (steps 2, 4, 5) as the reference's keyframes.
+        let own = episode_rewards(&state_only_traj(&states, &actions), &own_cfg);
+        let kf = Keyframes {
+            states: own.subgoals.iter().map(|g| states[*g].clone()).collect(),
+            frames: Vec::new(),
+        };
+        let ref_cfg = RewardConfig {
+            subgoal_source: SubgoalSource::Reference,
+            reach_tolerance: 1e-4,
+            ..own_cfg.clone()
+        };
+        let scored = |states: &[Vec<f32>]| {
+            episode_rewards(
+                &Trajectory {
+                    reference: Some(&kf),
+                    ..state_only_traj(states, &actions)
+                },
+                &ref_cfg,
+            )
+        };
+        let r2 = |r: &EpisodeRewards| r.components.iter().map(|c| c[1]).collect::<Vec<_>>();
+        // Steps 2–4 rest at the first two keyframes' state, so the second is reached at step 3.
+        let clean = scored(&states);
+        assert_eq!(clean.subgoals, vec![2, 3, 5]);
+        assert_eq!(r2(&clean), [1.0, 1.0, 1.0, 2.0, 3.0, 3.0].map(|n| n / 3.0));
+        assert_eq!(clean.components[2][0], 1.0, "at a keyframe's state r1 is 1");
+        // A trajectory that stalls short of the first keyframe earns r2 to the end with its
+        // own sub-goals, but stays at 1/K with the reference's.
+        let mut stalled = states.clone();
+        for s in stalled.iter_mut().skip(1) {
+            s[7] = 0.1;
+        }
+        let stalled_own = episode_rewards(&state_only_traj(&stalled, &actions), &own_cfg);
+        assert_eq!(r2(&stalled_own).last(), Some(&1.0));
+        let stalled_ref = scored(&stalled);
+        assert_eq!(r2(&stalled_ref), vec![1.0 / 3.0; 6]);
+        assert_eq!(
+            stalled_ref.subgoals,
+            vec![5],
+            "only the last step, as always"
+        );
+        assert!(stalled_ref.components[5][0] < clean.components[5][0]);
+        // Without a reference (play, a task's only demo) the episode keeps its own sub-goals.
+        let unreferenced = episode_rewards(&state_only_traj(&stalled, &actions), &ref_cfg);
+        assert_eq!(unreferenced, stalled_own);
     }
 
     #[test]

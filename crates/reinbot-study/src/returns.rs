@@ -1,5 +1,5 @@
 //! Does the return rank behaviour? Episodes of known quality (clean expert > action noise
-//! 0.05 > 0.1 > 0.15 > failed) are collected per task and rewarded; per task, the Spearman
+//! 0.05 > 0.1 > 0.15 > failed, under noise 0.5 or scripted) are collected per task and rewarded; per task, the Spearman
 //! correlation between quality and the return-to-go at the first step, and at the episode's
 //! first recorded sub-goal (matched task progress).
 
@@ -32,6 +32,9 @@ pub struct TaskRanking {
     pub spearman_progress: f64,
     /// Mean RTG at t = 0 per quality level, best first (expert, 0.05, 0.1, 0.15, failed).
     pub mean_start: Vec<f64>,
+    /// Mean task progress r2 at the last step per quality level, best first: the share of
+    /// sub-goals the episodes got through (with reference sub-goals, of the clean demo's).
+    pub mean_progress: Vec<f64>,
 }
 
 /// Quality level of an episode: 4 clean expert … 1 noise 0.15, 0 failed; `None` for what the
@@ -70,6 +73,10 @@ pub fn rank_returns(
         .copied()
         .chain([FAILURE_NOISE])
         .collect();
+    // Failures of both kinds: under heavy noise, and scripted ones of every mode (stall short
+    // of the object, miss it by an offset, run the sibling task's motion).
+    recipe.failed_per_task = per_task.div_ceil(4);
+    recipe.failure_modes = reinbot_core::FailureMode::ALL.to_vec();
     recipe.play_chains = 0;
     recipe.sloppiness = 0.3;
     recipe.sim.static_camera = [32, 32];
@@ -80,6 +87,7 @@ pub fn rank_returns(
     let mut out = Vec::new();
     for task in tasks {
         let (mut q, mut start, mut progress) = (Vec::new(), Vec::new(), Vec::new());
+        let mut final_r2 = Vec::new();
         for e in 0..ds.num_episodes() {
             let meta = ds.episode_meta(e);
             if &meta.sim_task != task {
@@ -97,26 +105,33 @@ pub fn rank_returns(
                 .first()
                 .map_or(0, |s| *s as usize)
                 .min(ep.len() - 1);
+            let r2 = ep
+                .f32(reinbot_reward::dataset::COMPONENTS)
+                .map_or(f64::NAN, |(d, c)| c[(ep.len() - 1) * d + 1] as f64);
             q.push(level as f64);
             start.push(g[0] as f64);
             progress.push(g[at * d] as f64);
+            final_r2.push(r2);
         }
-        let mean_start = (0..5)
-            .rev()
-            .map(|l| {
-                let v: Vec<f64> = q
-                    .iter()
-                    .zip(&start)
-                    .filter(|(x, _)| **x as usize == l)
-                    .map(|(_, g)| *g)
-                    .collect();
-                if v.is_empty() {
-                    f64::NAN
-                } else {
-                    v.iter().sum::<f64>() / v.len() as f64
-                }
-            })
-            .collect();
+        let per_level = |values: &[f64]| -> Vec<f64> {
+            (0..5)
+                .rev()
+                .map(|l| {
+                    let v: Vec<f64> = q
+                        .iter()
+                        .zip(values)
+                        .filter(|(x, _)| **x as usize == l)
+                        .map(|(_, g)| *g)
+                        .collect();
+                    if v.is_empty() {
+                        f64::NAN
+                    } else {
+                        v.iter().sum::<f64>() / v.len() as f64
+                    }
+                })
+                .collect()
+        };
+        let (mean_start, mean_progress) = (per_level(&start), per_level(&final_r2));
         out.push(TaskRanking {
             task: task.clone(),
             episodes: q.len(),
@@ -124,6 +139,7 @@ pub fn rank_returns(
             spearman_start: spearman(&q, &start),
             spearman_progress: spearman(&q, &progress),
             mean_start,
+            mean_progress,
         });
     }
     Ok(out)

@@ -76,3 +76,68 @@ fn the_ranked_dense_return_orders_behaviour_quality_within_each_task() {
         );
     }
 }
+
+/// Sub-goals from the nearest clean demo of the task (`subgoal_source = "reference"`) cannot be
+/// earned by a failure: under the paper's weights, where an episode's own sub-goals let noisy
+/// demos out-earn the expert (ρ 0.15 / 0.27 / 0.40 on these tasks, seed 0), the same return
+/// with reference sub-goals ranks quality (0.87 / 0.95 / 0.71); every successful episode gets
+/// through all of its reference's keyframes, the failures (stall, miss, sibling, noise 0.5)
+/// through about half.
+#[test]
+fn reference_subgoals_are_not_earned_by_failures_and_make_the_papers_return_rank() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tasks: Vec<String> = ["open_drawer", "move_slider_left", "turn_off_led"]
+        .map(String::from)
+        .to_vec();
+    let rank = |cfg: &RewardConfig, dir: &str| {
+        rank_returns(
+            &tasks,
+            3,
+            0,
+            cfg,
+            RewardMode::DenseFull,
+            &tmp.path().join(dir),
+        )
+        .unwrap()
+    };
+    let reference = RewardConfig {
+        subgoal_source: reinbot_core::SubgoalSource::Reference,
+        ..RewardConfig::default()
+    };
+    let own = rank(&RewardConfig::default(), "own");
+    let with_reference = rank(&reference, "reference");
+    for (o, r) in own.iter().zip(&with_reference) {
+        eprintln!(
+            "{}: ρ start own {:.2}, reference {:.2}; progress at the end {:?}",
+            r.task, o.spearman_start, r.spearman_start, r.mean_progress
+        );
+        assert!(r.failed > 0, "{}: no failure drawn", r.task);
+        assert!(
+            r.spearman_start >= 0.6 && r.spearman_start >= o.spearman_start + 0.25,
+            "{}: ρ {:.2} with reference sub-goals, {:.2} with its own",
+            r.task,
+            r.spearman_start,
+            o.spearman_start
+        );
+        assert!(
+            r.mean_progress[..4].iter().all(|p| *p >= 0.95),
+            "{}: every success reaches its reference's keyframes: {:?}",
+            r.task,
+            r.mean_progress
+        );
+        assert!(
+            r.mean_progress[4] <= 0.75,
+            "{}: failures do not: {:?}",
+            r.task,
+            r.mean_progress
+        );
+    }
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../configs/reward_reference.toml");
+    let shipped: RewardConfig = toml::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+    assert_eq!(
+        shipped,
+        RewardConfig::preset(reinbot_core::RewardPreset::Reference),
+        "configs/reward_reference.toml is the preset"
+    );
+}

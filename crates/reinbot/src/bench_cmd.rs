@@ -249,19 +249,25 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 return Ok(());
             }
             println!(
-                "{:<22} {:>4} {:>6} {:>8} {:>9}  mean RTG at t=0: expert / 0.05 / 0.1 / 0.15 / failed",
+                "{:<22} {:>4} {:>6} {:>8} {:>9}  expert / 0.05 / 0.1 / 0.15 / failed: mean RTG at t=0; progress at the end",
                 "task", "eps", "failed", "ρ start", "ρ subgoal"
             );
+            let joined = |v: &[f64], digits: usize| -> String {
+                v.iter()
+                    .map(|m| format!("{m:.digits$}"))
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            };
             for r in &table {
-                let means: Vec<String> = r.mean_start.iter().map(|m| format!("{m:.1}")).collect();
                 println!(
-                    "{:<22} {:>4} {:>6} {:>8.2} {:>9.2}  {}",
+                    "{:<22} {:>4} {:>6} {:>8.2} {:>9.2}  {}; {}",
                     r.task,
                     r.episodes,
                     r.failed,
                     r.spearman_start,
                     r.spearman_progress,
-                    means.join(" / ")
+                    joined(&r.mean_start, 1),
+                    joined(&r.mean_progress, 2)
                 );
             }
             Ok(())

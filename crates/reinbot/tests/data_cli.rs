@@ -126,12 +126,20 @@ fn shards_of_collect_and_reward_merge_into_the_unsharded_dataset_byte_for_byte()
     );
     assert_eq!(whole, tree(dir.path().join("collected").as_path()));
 
-    // Rewards: three parts of one dataset, merged, against the pass over all of it.
+    // Rewards: three parts of one dataset, merged, against the pass over all of it; with
+    // reference sub-goals, so each part must score its episodes against the whole dataset's
+    // clean demos, as the unsharded pass does.
+    let config = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/reward_reference.toml"
+    );
     for i in 0..3 {
         let shard = format!("{i}/3");
         ok(reinbot(&[
             "reward",
             &p("collected"),
+            "--config",
+            config,
             "--shard",
             &shard,
             "--shard-out",
@@ -147,9 +155,14 @@ fn shards_of_collect_and_reward_merge_into_the_unsharded_dataset_byte_for_byte()
         "--out",
         &p("rewarded"),
     ]));
-    ok(reinbot(&["reward", &p("whole")]));
+    ok(reinbot(&["reward", &p("whole"), "--config", config]));
     let rewarded = tree(dir.path().join("rewarded").as_path());
-    assert!(rewarded.contains_key("meta/reinbot_reward.json"));
+    let meta: serde_json::Value =
+        serde_json::from_slice(&rewarded["meta/reinbot_reward.json"]).unwrap();
+    assert!(
+        meta["reference_episodes"].as_array().unwrap().len() > 1,
+        "{meta}"
+    );
     assert_eq!(tree(dir.path().join("whole").as_path()), rewarded);
 
     // Parts of different datasets do not pass for a rewarded whole.
