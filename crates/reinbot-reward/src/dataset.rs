@@ -18,7 +18,7 @@ use serde_json::json;
 use crate::reference::{Keyframes, ReferenceDemo, References};
 use crate::reward::{
     EpisodeRewards, RewardConfig, RewardMode, SubgoalSource, Trajectory, episode_rewards,
-    normalised_states, own_subgoals, rtg_for_mode, weighted,
+    normalised, own_subgoals, rtg_for_mode, weighted,
 };
 
 /// Columns the reward pass adds.
@@ -119,15 +119,13 @@ pub fn rewards_of(
         state_std: &ctx.std,
         reference: None,
     };
-    if cfg.subgoal_source == SubgoalSource::Reference && !states.is_empty() {
-        let start = &normalised_states(&Trajectory {
-            states: &states[..1],
-            cameras: Vec::new(),
-            ..traj
-        })[0];
+    if cfg.subgoal_source == SubgoalSource::Reference
+        && let Some(first) = states.first()
+    {
+        let start = normalised(first, &ctx.mean, &ctx.std);
         traj.reference = ctx
             .references
-            .nearest(index, &ep.meta.sim_task, ep.meta.scene, start);
+            .nearest(index, &ep.meta.sim_task, ep.meta.scene, &start);
     }
     Ok(episode_rewards(&traj, cfg))
 }
@@ -155,16 +153,10 @@ pub fn references(
                 if states.is_empty() {
                     return Ok(None);
                 }
-                let norm = normalised_states(&Trajectory {
-                    states: &states,
-                    actions: &actions,
-                    cameras: Vec::new(),
-                    success: true,
-                    fps: ctx.fps,
-                    state_mean: &ctx.mean,
-                    state_std: &ctx.std,
-                    reference: None,
-                });
+                let norm: Rows = states
+                    .iter()
+                    .map(|s| normalised(s, &ctx.mean, &ctx.std))
+                    .collect();
                 let keys = own_subgoals(&states, &actions, ctx.fps, &cfg.subgoals);
                 Ok(Some(ReferenceDemo {
                     episode: e,

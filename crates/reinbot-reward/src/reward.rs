@@ -149,7 +149,8 @@ fn sq(v: impl Iterator<Item = f32>) -> f32 {
     v.map(|x| x * x).sum()
 }
 
-fn normalised(s: &[f32], mean: &[f32], std: &[f32]) -> Vec<f32> {
+/// A state normalised per dimension (a missing statistic leaves the dimension as it is).
+pub(crate) fn normalised(s: &[f32], mean: &[f32], std: &[f32]) -> Vec<f32> {
     s.iter()
         .enumerate()
         .map(|(i, v)| {
