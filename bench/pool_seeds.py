@@ -1,0 +1,61 @@
+#!/usr/bin/env python3
+"""Pools the chains of study runs made by separate commands into one table.
+
+`reinbot bench table1|table2 --seeds ...` pools the seeds of one command. Seeds run by
+different commands (say 0-2 in one folder, 3-4 in another) are pooled here from each row's
+`results.json`. A chain's length is recovered from `chain_sr` (the share of chains that got at
+least k tasks done). The 95% interval is a bootstrap over all chains (4,000 resamples, seeded).
+Standard library only.
+
+    python3 bench/pool_seeds.py runs/table1-long runs/table1-long-fresh
+"""
+
+import json
+import random
+import sys
+from pathlib import Path
+
+
+def chain_lengths(result):
+    """Per chain, the tasks it completed (0..5), from the chain success rates."""
+    n = result["chains"]
+    sr = [1.0] + list(result["chain_sr"]) + [0.0]
+    lengths = []
+    for k in range(len(sr) - 1):
+        count = round(n * (sr[k] - sr[k + 1]))
+        lengths += [k] * count
+    if len(lengths) != n:
+        raise SystemExit(f"{result['policy']}: chain_sr does not add up to {n} chains")
+    return lengths
+
+
+def main(folders):
+    rows = {}
+    for folder in folders:
+        for path in sorted(Path(folder).glob("seed-*/*/results.json")):
+            result = json.loads(path.read_text())
+            rows.setdefault(result["policy"], []).append(result)
+    if not rows:
+        raise SystemExit(f"no seed-*/*/results.json under {', '.join(folders)}")
+    rng = random.Random(0)
+    print("| row | seeds | chains | avg len (95% CI) | per seed |")
+    print("|---|---|---|---|---|")
+    for name, results in rows.items():
+        results.sort(key=lambda r: r["seed"])
+        chains = [x for r in results for x in chain_lengths(r)]
+        means = sorted(
+            sum(rng.choices(chains, k=len(chains))) / len(chains) for _ in range(4000)
+        )
+        mean = sum(chains) / len(chains)
+        seeds = ", ".join(str(r["seed"]) for r in results)
+        per_seed = " / ".join(f"{r['avg_seq_len']:.2f}" for r in results)
+        print(
+            f"| {name} | {seeds} | {len(chains)} | {mean:.2f} "
+            f"({means[99]:.2f}–{means[3899]:.2f}) | {per_seed} |"
+        )
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        raise SystemExit(__doc__)
+    main(sys.argv[1:])
