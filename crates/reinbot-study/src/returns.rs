@@ -1,7 +1,7 @@
 //! Does the return rank behaviour? Episodes of known quality (clean expert > action noise
-//! 0.05 > 0.1 > 0.15 > failed, under noise 0.5 or scripted) are collected per task and rewarded; per task, the Spearman
-//! correlation between quality and the return-to-go at the first step, and at the episode's
-//! first recorded sub-goal (matched task progress).
+//! 0.05 > 0.1 > 0.15 > failed, under noise 0.5 or scripted) are collected per task and
+//! rewarded; per task, the Spearman correlation between quality and the return-to-go at the
+//! first step, and at the episode's first recorded sub-goal (matched task progress).
 
 use std::path::Path;
 
