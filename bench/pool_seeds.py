@@ -4,16 +4,23 @@
 `reinbot bench table1|table2 --seeds ...` pools the seeds of one command. Seeds run by
 different commands (say 0-2 in one folder, 3-4 in another) are pooled here from each row's
 `results.json`. A chain's length is recovered from `chain_sr` (the share of chains that got at
-least k tasks done). The 95% interval is a bootstrap over all chains (4,000 resamples, seeded).
-Standard library only.
+least k tasks done). The avg len interval is a bootstrap over all chains (4,000 resamples,
+seeded). Delta is each row's mean per-seed difference from GR-1 (all data) over the seeds both
+have, with a 95% Student-t interval over those seeds: the interval that counts how training runs
+vary, as `reinbot bench` prints it. Standard library only.
 
     python3 bench/pool_seeds.py runs/table1-long runs/table1-long-fresh
 """
 
 import json
 import random
+import statistics
 import sys
 from pathlib import Path
+
+BASELINE = "GR-1 (all data)"
+# Student's t, 0.975 quantile, for 1..10 degrees of freedom.
+T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228]
 
 
 def chain_lengths(result):
@@ -29,6 +36,21 @@ def chain_lengths(result):
     return lengths
 
 
+def versus_baseline(results, baseline):
+    """The mean per-seed difference from the baseline, its 95% t-interval and seeds ahead."""
+    base = {r["seed"]: r["avg_seq_len"] for r in baseline}
+    d = [r["avg_seq_len"] - base[r["seed"]] for r in results if r["seed"] in base]
+    if not d:
+        return "no shared seeds"
+    mean = sum(d) / len(d)
+    cell = f"{mean:+.2f}"
+    if len(d) >= 2:
+        half = T975[min(len(d) - 1, len(T975)) - 1] * statistics.stdev(d) / len(d) ** 0.5
+        cell = f"**{cell}**" if mean - half > 0 else cell
+        cell += f" ({mean - half:+.2f} … {mean + half:+.2f})"
+    return f"{cell}, ahead on {sum(x > 0 for x in d)} of {len(d)}"
+
+
 def main(folders):
     rows = {}
     for folder in folders:
@@ -38,8 +60,8 @@ def main(folders):
     if not rows:
         raise SystemExit(f"no seed-*/*/results.json under {', '.join(folders)}")
     rng = random.Random(0)
-    print("| row | seeds | chains | avg len (95% CI) | per seed |")
-    print("|---|---|---|---|---|")
+    print(f"| row | seeds | chains | avg len (95% CI) | per seed | Δ vs {BASELINE} (95% CI over seeds) |")
+    print("|---|---|---|---|---|---|")
     for name, results in rows.items():
         results.sort(key=lambda r: r["seed"])
         chains = [x for r in results for x in chain_lengths(r)]
@@ -51,7 +73,9 @@ def main(folders):
         per_seed = " / ".join(f"{r['avg_seq_len']:.2f}" for r in results)
         print(
             f"| {name} | {seeds} | {len(chains)} | {mean:.2f} "
-            f"({means[99]:.2f}–{means[3899]:.2f}) | {per_seed} |"
+            f"({means[99]:.2f}–{means[3899]:.2f}) | {per_seed} | "
+            + ("–" if name == BASELINE or BASELINE not in rows else versus_baseline(results, rows[BASELINE]))
+            + " |"
         )
 
 

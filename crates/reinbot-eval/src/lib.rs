@@ -1,12 +1,13 @@
 //! # reinbot-eval
 //!
 //! CALVIN-protocol evaluation of policies in the built-in simulator (docs/DESIGN.md §5): the
-//! harness, the scripted-expert and network policies, result tables, and rollouts of a
-//! policy recorded as a dataset.
+//! harness, the scripted-expert and network policies, result tables, paired comparisons over
+//! seeds, and rollouts of a policy recorded as a dataset.
 
 pub mod harness;
 pub mod policy;
 pub mod rollouts;
+pub mod stats;
 
 pub use harness::{
     CALVIN_CHAIN_LEN, EvalConfig, EvalResults, StepRecorder, chain_lengths, evaluate,
@@ -15,6 +16,7 @@ pub use harness::{
 pub use policy::{ExpertPolicy, NetworkPolicy, Plan, Policy};
 pub use reinbot_core::{ChunkExecution, Suite};
 pub use rollouts::{RolloutConfig, RolloutSummary, collect_rollouts};
+pub use stats::{SeedDifference, paired_seed_difference};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {

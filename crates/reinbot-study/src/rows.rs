@@ -58,6 +58,9 @@ impl Row {
     }
 }
 
+/// Imitation on every episode, the row the seeded tables compare the others with.
+pub const BASELINE_ROW: &str = "GR-1 (all data)";
+
 /// `reinbot demo`: ReinboT against GR-1 on the same data.
 pub fn demo_rows() -> Vec<Row> {
     vec![
@@ -66,7 +69,7 @@ pub fn demo_rows() -> Vec<Row> {
             Variant::Reinbot,
             RewardMode::DenseFull,
         ),
-        Row::new("GR-1 (all data)", Variant::Gr1, RewardMode::DenseFull),
+        Row::new(BASELINE_ROW, Variant::Gr1, RewardMode::DenseFull),
     ]
 }
 
@@ -86,7 +89,7 @@ pub fn table1_rows() -> Vec<Row> {
             annotated_only: true,
             ..Row::new("GR-1 (annotated data)", Variant::Gr1, DenseFull)
         },
-        Row::new("GR-1 (all data)", Variant::Gr1, DenseFull),
+        Row::new(BASELINE_ROW, Variant::Gr1, DenseFull),
         Row {
             sources: vec![Source::Expert, Source::Play],
             ..Row::new("GR-1 (oracle: expert + play data)", Variant::Gr1, DenseFull)
@@ -270,7 +273,7 @@ pub fn two_mode_rows() -> Vec<Row> {
         ..Row::new(name, Variant::Reinbot, mode)
     };
     vec![
-        Row::new("GR-1 (all data)", Variant::Gr1, Sparse),
+        Row::new(BASELINE_ROW, Variant::Gr1, Sparse),
         Row::new("ReinboT (sparse, hidden)", Variant::Reinbot, Sparse),
         value("ReinboT (sparse, value)", Sparse),
         Row::new("ReinboT (dense, full, hidden)", Variant::Reinbot, DenseFull),

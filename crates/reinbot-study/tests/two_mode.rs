@@ -61,6 +61,20 @@ fn value_conditioning_picks_the_succeeding_mode_where_imitation_cannot() {
     };
     let ((gr1, gr1_seeds), (hidden, _), (value, value_seeds)) =
         (row(names[0]), row(names[1]), row(names[2]));
+    // Every row is compared with GR-1 seed by seed, in the table and in table.json.
+    assert_eq!(outcome.baseline, names[0]);
+    let versus = outcome.rows[2]
+        .versus_baseline
+        .expect("a difference per non-baseline row");
+    let by_seed: Vec<f64> = value_seeds
+        .iter()
+        .zip(&gr1_seeds)
+        .map(|(v, g)| v - g)
+        .collect();
+    assert!((versus.mean - by_seed.iter().sum::<f64>() / 3.0).abs() < 1e-12);
+    assert_eq!(versus.ahead, by_seed.iter().filter(|d| **d > 0.0).count());
+    assert!(outcome.rows[0].versus_baseline.is_none());
+    assert!(outcome.markdown.contains("Δ vs GR-1 (all data)"));
     eprintln!("success over 3 × 40 episodes: GR-1 {gr1:.3}, hidden {hidden:.3}, value {value:.3}");
     // Value conditioning opens the drawer under every seed.
     assert!(
