@@ -1,7 +1,8 @@
 //! Does the return rank behaviour? Episodes of known quality (clean expert > action noise
 //! 0.05 > 0.1 > 0.15 > failed, under noise 0.5 or scripted) are collected per task and
 //! rewarded; per task, the Spearman correlation between quality and the return-to-go at the
-//! first step, and at the episode's first recorded sub-goal (matched task progress).
+//! first step, and at the episode's first recorded sub-goal (matched task progress); and how
+//! much of the return-to-go over all steps is only the share of the episode still to come.
 
 use std::path::Path;
 
@@ -35,6 +36,10 @@ pub struct TaskRanking {
     /// Mean task progress r2 at the last step per quality level, best first: the share of
     /// sub-goals the episodes got through (with reference sub-goals, of the clean demo's).
     pub mean_progress: Vec<f64>,
+    /// R² of the return-to-go at every step of these episodes on the share of the episode left,
+    /// (len − t) / len: near 1 when the return mostly counts down with time, and so tells the
+    /// policy little beyond where in the episode it is.
+    pub time_r2: f64,
 }
 
 /// Quality level of an episode: 4 clean expert … 1 noise 0.15, 0 failed; `None` for what the
@@ -88,6 +93,7 @@ pub fn rank_returns(
     for task in tasks {
         let (mut q, mut start, mut progress) = (Vec::new(), Vec::new(), Vec::new());
         let mut final_r2 = Vec::new();
+        let (mut left, mut every) = (Vec::new(), Vec::new());
         for e in 0..ds.num_episodes() {
             let meta = ds.episode_meta(e);
             if &meta.sim_task != task {
@@ -112,6 +118,9 @@ pub fn rank_returns(
             start.push(g[0] as f64);
             progress.push(g[at * d] as f64);
             final_r2.push(r2);
+            let n = ep.len();
+            left.extend((0..n).map(|t| (n - t) as f64 / n as f64));
+            every.extend((0..n).map(|t| g[t * d] as f64));
         }
         let per_level = |values: &[f64]| -> Vec<f64> {
             (0..5)
@@ -140,7 +149,28 @@ pub fn rank_returns(
             spearman_progress: spearman(&q, &progress),
             mean_start,
             mean_progress,
+            time_r2: pearson(&left, &every).powi(2),
         });
     }
     Ok(out)
+}
+
+/// Pearson correlation; 0 when either side is constant or empty.
+fn pearson(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len()) as f64;
+    if n < 2.0 {
+        return 0.0;
+    }
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx).powi(2);
+        syy += (b - my).powi(2);
+    }
+    if sxx == 0.0 || syy == 0.0 {
+        0.0
+    } else {
+        sxy / (sxx * syy).sqrt()
+    }
 }

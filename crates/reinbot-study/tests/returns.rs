@@ -74,6 +74,9 @@ fn the_ranked_dense_return_orders_behaviour_quality_within_each_task() {
             r.task,
             r.spearman_progress
         );
+        // Its return-to-go is more than a countdown (R² on the share of the episode left
+        // 0.61 / 0.64 / 0.19 here; the paper's weights: 0.98 / 0.98 / 0.85, the test below).
+        assert!(r.time_r2 <= 0.75, "{}: R² on time {:.2}", r.task, r.time_r2);
     }
 }
 
@@ -112,6 +115,8 @@ fn reference_subgoals_are_not_earned_by_failures_and_make_the_papers_return_rank
             r.task, o.spearman_start, r.spearman_start, r.mean_progress
         );
         assert!(r.failed > 0, "{}: no failure drawn", r.task);
+        // Under the paper's weights the return-to-go mostly counts down with time.
+        assert!(o.time_r2 >= 0.8, "{}: R² on time {:.2}", o.task, o.time_r2);
         assert!(
             r.spearman_start >= 0.6 && r.spearman_start >= o.spearman_start + 0.25,
             "{}: ρ {:.2} with reference sub-goals, {:.2} with its own",

@@ -47,7 +47,8 @@ pub enum BenchCommand {
     },
     /// Does the return rank behaviour? Per task, the Spearman correlation between known quality
     /// (clean expert > noise 0.05 > 0.1 > 0.15 > failed) and the return-to-go at the first
-    /// step and at the first recorded sub-goal.
+    /// step and at the first recorded sub-goal; and the R² of the return-to-go at every step on
+    /// the share of the episode left (near 1: the return mostly counts down with time).
     Returns {
         /// Tasks (comma-separated) [default: the articulated-object tasks].
         #[arg(long, value_delimiter = ',')]
@@ -249,8 +250,8 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 return Ok(());
             }
             println!(
-                "{:<22} {:>4} {:>6} {:>8} {:>9}  expert / 0.05 / 0.1 / 0.15 / failed: mean RTG at t=0; progress at the end",
-                "task", "eps", "failed", "ρ start", "ρ subgoal"
+                "{:<22} {:>4} {:>6} {:>8} {:>9} {:>7}  expert / 0.05 / 0.1 / 0.15 / failed: mean RTG at t=0; progress at the end",
+                "task", "eps", "failed", "ρ start", "ρ subgoal", "R² time"
             );
             let joined = |v: &[f64], digits: usize| -> String {
                 v.iter()
@@ -260,12 +261,13 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             };
             for r in &table {
                 println!(
-                    "{:<22} {:>4} {:>6} {:>8.2} {:>9.2}  {}; {}",
+                    "{:<22} {:>4} {:>6} {:>8.2} {:>9.2} {:>7.2}  {}; {}",
                     r.task,
                     r.episodes,
                     r.failed,
                     r.spearman_start,
                     r.spearman_progress,
+                    r.time_r2,
                     joined(&r.mean_start, 1),
                     joined(&r.mean_progress, 2)
                 );
