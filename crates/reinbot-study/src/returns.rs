@@ -10,7 +10,7 @@ use reinbot_core::{RewardMode, Source};
 use reinbot_data::collect::{Recipe, collect};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_reward::dataset::reward_dataset;
-use reinbot_reward::rank::spearman;
+use reinbot_reward::rank::{pearson, spearman};
 use reinbot_reward::reward::RewardConfig;
 use serde::Serialize;
 
@@ -153,24 +153,4 @@ pub fn rank_returns(
         });
     }
     Ok(out)
-}
-
-/// Pearson correlation; 0 when either side is constant or empty.
-fn pearson(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len().min(y.len()) as f64;
-    if n < 2.0 {
-        return 0.0;
-    }
-    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in x.iter().zip(y) {
-        sxy += (a - mx) * (b - my);
-        sxx += (a - mx).powi(2);
-        syy += (b - my).powi(2);
-    }
-    if sxx == 0.0 || syy == 0.0 {
-        0.0
-    } else {
-        sxy / (sxx * syy).sqrt()
-    }
 }
