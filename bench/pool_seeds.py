@@ -19,7 +19,8 @@ import sys
 from pathlib import Path
 
 BASELINE = "GR-1 (all data)"
-# Student's t, 0.975 quantile, for 1..10 degrees of freedom.
+# Student's t, 0.975 quantile, for 1..10 degrees of freedom (more seeds use the 10-dof value,
+# a slightly wider interval).
 T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228]
 
 

@@ -59,8 +59,10 @@ pub fn run_seeded_study(
         };
         per_seed.push(run_study(title, rows, &cfg, &seed_dir(out, seed))?);
     }
-    let lengths =
-        |i: usize| -> Vec<f64> { per_seed.iter().map(|o| o.rows[i].1.avg_seq_len).collect() };
+    // Each row's average length under each seed, in `seeds` order.
+    let lengths: Vec<Vec<f64>> = (0..rows.len())
+        .map(|i| per_seed.iter().map(|o| o.rows[i].1.avg_seq_len).collect())
+        .collect();
     let base = rows
         .iter()
         .position(|r| r.name == BASELINE_ROW)
@@ -72,10 +74,10 @@ pub fn run_seeded_study(
             let results: Vec<EvalResults> = per_seed.iter().map(|o| o.rows[i].1.clone()).collect();
             SeededRow {
                 name: row.name.clone(),
-                per_seed: lengths(i),
+                per_seed: lengths[i].clone(),
                 pooled: pool_seeds(&results).expect("one result per seed"),
                 versus_baseline: (i != base)
-                    .then(|| paired_seed_difference(&lengths(i), &lengths(base)))
+                    .then(|| paired_seed_difference(&lengths[i], &lengths[base]))
                     .flatten(),
             }
         })
@@ -141,7 +143,7 @@ fn seeded_table(rows: &[SeededRow], baseline: &str, chain_len: usize) -> String 
 }
 
 /// `+0.29 (+0.03 … +0.55), ahead on 5 of 5`, in bold when the interval lies above zero.
-pub(crate) fn difference_cell(d: &SeedDifference) -> String {
+fn difference_cell(d: &SeedDifference) -> String {
     let interval = d
         .interval
         .map_or(String::new(), |[lo, hi]| format!(" ({lo:+.2} … {hi:+.2})"));
