@@ -10,12 +10,20 @@ have, with a 95% Student-t interval over those seeds: the interval that counts h
 vary, as `reinbot bench` prints it. Standard library only.
 
     python3 bench/pool_seeds.py runs/table1-long runs/table1-long-fresh
+
+A folder given as FOLDER=TAG has its rows named "row [TAG]", so the same row trained under two
+settings (say two reward configs) stays apart; a row already read from an earlier folder for
+the same seed with the same results is skipped (a baseline copied into both). --baseline ROW compares every row with
+that one instead of GR-1 (all data):
+
+    python3 bench/pool_seeds.py runs/table1-long-5to7 runs/table1-long-8to9 \
+        runs/table1-untimed=untimed --baseline "ReinboT (dense, full)"
 """
 
+import argparse
 import json
 import random
 import statistics
-import sys
 from pathlib import Path
 
 BASELINE = "GR-1 (all data)"
@@ -52,16 +60,34 @@ def versus_baseline(results, baseline):
     return f"{cell}, ahead on {sum(x > 0 for x in d)} of {len(d)}"
 
 
-def main(folders):
+def same_run(a, b):
+    """The same policy's evaluation read twice (a row copied into two folders)."""
+    keys = ("policy", "seed", "chains", "avg_seq_len", "chain_sr")
+    return all(a.get(k) == b.get(k) for k in keys)
+
+
+def read_rows(folders):
+    """Row name -> its results, one per seed, in the order the folders are given."""
     rows = {}
     for folder in folders:
-        for path in sorted(Path(folder).glob("seed-*/*/results.json")):
+        path_part, _, tag = folder.partition("=")
+        for path in sorted(Path(path_part).glob("seed-*/*/results.json")):
             result = json.loads(path.read_text())
-            rows.setdefault(result["policy"], []).append(result)
+            if any(same_run(r, result) for found in rows.values() for r in found):
+                continue
+            name = f"{result['policy']} [{tag}]" if tag else result["policy"]
+            if any(r["seed"] == result["seed"] for r in rows.get(name, [])):
+                raise SystemExit(f"{name}: seed {result['seed']} appears twice")
+            rows.setdefault(name, []).append(result)
     if not rows:
         raise SystemExit(f"no seed-*/*/results.json under {', '.join(folders)}")
+    return rows
+
+
+def main(folders, baseline):
+    rows = read_rows(folders)
     rng = random.Random(0)
-    print(f"| row | seeds | chains | avg len (95% CI) | per seed | Δ vs {BASELINE} (95% CI over seeds) |")
+    print(f"| row | seeds | chains | avg len (95% CI) | per seed | Δ vs {baseline} (95% CI over seeds) |")
     print("|---|---|---|---|---|---|")
     for name, results in rows.items():
         results.sort(key=lambda r: r["seed"])
@@ -75,12 +101,16 @@ def main(folders):
         print(
             f"| {name} | {seeds} | {len(chains)} | {mean:.2f} "
             f"({means[99]:.2f}–{means[3899]:.2f}) | {per_seed} | "
-            + ("–" if name == BASELINE or BASELINE not in rows else versus_baseline(results, rows[BASELINE]))
+            + ("–" if name == baseline or baseline not in rows else versus_baseline(results, rows[baseline]))
             + " |"
         )
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 2:
-        raise SystemExit(__doc__)
-    main(sys.argv[1:])
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("folders", nargs="+", help="study folders (FOLDER or FOLDER=TAG)")
+    parser.add_argument("--baseline", default=BASELINE, help="the row every other is compared with")
+    args = parser.parse_args()
+    main(args.folders, args.baseline)

@@ -192,3 +192,75 @@ pub fn bench_model(
         infer_speedup: infer_reencode_ms / infer_ms,
     })
 }
+
+/// One matrix product's throughput on the CPU backend, the ceiling a network made of such
+/// products runs under.
+#[derive(Debug, Clone, Serialize)]
+pub struct MatmulRate {
+    /// `[m, k] · [k, n]`.
+    pub shape: [usize; 3],
+    pub gflops: f64,
+}
+
+/// GFLOP/s (2·m·k·n per product) of `[m, k] · [k, n]` on the CPU backend, the median of
+/// `reps` products after one warm-up. burn-flex runs eagerly, so a product is done when the
+/// call returns.
+pub fn matmul_rate(m: usize, k: usize, n: usize, reps: usize) -> MatmulRate {
+    let device = Device::flex();
+    device.seed(0);
+    let uniform = burn::tensor::Distribution::Uniform(-1.0, 1.0);
+    let a = Tensor::<2>::random([m, k], uniform, &device);
+    let b = Tensor::<2>::random([k, n], uniform, &device);
+    let mut times = Vec::new();
+    for i in 0..reps.max(1) + 1 {
+        let start = Instant::now();
+        let c = a.clone().matmul(b.clone());
+        let elapsed = start.elapsed().as_secs_f64();
+        drop(c);
+        if i > 0 {
+            times.push(elapsed);
+        }
+    }
+    MatmulRate {
+        shape: [m, k, n],
+        gflops: 2.0 * (m * k * n) as f64 / median(times) / 1e9,
+    }
+}
+
+/// The products one batched control step of `cfg` is made of, for `envs` windows: the
+/// backbone's q/k/v, output and MLP projections over every input token of every window (the
+/// bulk of its matrix work), then one large square product, the best the kernels do here.
+pub fn control_step_matmuls(cfg: &ModelConfig, envs: usize) -> Vec<[usize; 3]> {
+    let layout = cfg.layout().without_image_queries();
+    let rows = envs * cfg.backbone.history * layout.inputs_per_step();
+    let h = cfg.backbone.hidden;
+    let mlp = h * cfg.backbone.mlp_ratio;
+    vec![
+        [rows, h, 3 * h],
+        [rows, h, h],
+        [rows, h, mlp],
+        [rows, mlp, h],
+        [1024, 1024, 1024],
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_control_step_products_span_every_input_token_of_every_window() {
+        let cfg = ModelConfig::for_preset(reinbot_core::Preset::Small);
+        let shapes = control_step_matmuls(&cfg, 20);
+        // small: 10 steps of 22 input tokens each, hidden 128, MLP 512.
+        let rows = 20 * 10 * cfg.layout().without_image_queries().inputs_per_step();
+        assert_eq!(rows, 4400);
+        assert_eq!(shapes[0], [rows, 128, 384]);
+        assert_eq!(shapes[2], [rows, 128, 512]);
+        assert_eq!(shapes[3], [rows, 512, 128]);
+        assert_eq!(*shapes.last().unwrap(), [1024, 1024, 1024]);
+        let rate = matmul_rate(16, 8, 4, 2);
+        assert_eq!(rate.shape, [16, 8, 4]);
+        assert!(rate.gflops.is_finite() && rate.gflops > 0.0);
+    }
+}

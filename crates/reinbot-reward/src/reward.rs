@@ -99,6 +99,7 @@ impl RewardConfig {
                 subgoal_source: SubgoalSource::Reference,
                 ..Self::ranked()
             },
+            reinbot_core::RewardPreset::Untimed => Self::untimed(),
         }
     }
 
@@ -109,6 +110,26 @@ impl RewardConfig {
             smoothness: SmoothnessUnits::Physical,
             smoothness_cap: 2e5,
             ..Self::default()
+        }
+    }
+
+    /// `untimed` (**ours**): `ranked` with r4 paid on a success's last `sparse_steps` steps
+    /// only. Under `ranked`, r4 = 1 at every step of a success makes its return-to-go a
+    /// countdown of the steps left (R² on (len − t)/len up to 0.69 per task); paid at the end
+    /// it is flat in time (R² ≤ 0.05 on the eight articulated tasks), and the weight 10 keeps
+    /// a failure ranked below a success (Spearman ρ of quality vs RTG₀ 0.78 … 0.90, where 1.0
+    /// gives 0.26 … 0.60). `reinbot bench returns --per-task 4 --rewards untimed`.
+    pub fn untimed() -> Self {
+        let ranked = Self::ranked();
+        Self {
+            weights: [
+                ranked.weights[0],
+                ranked.weights[1],
+                ranked.weights[2],
+                10.0,
+            ],
+            completion: CompletionMode::FinalSteps,
+            ..ranked
         }
     }
 }

@@ -133,6 +133,14 @@ pub fn table1_rows() -> Vec<Row> {
                 DenseFull,
             )
         },
+        // ReinboT's network with the RTG loss off: the RTG decoder still feeds ĝ_hidden to the
+        // action decoder, shaped by the action loss alone. What the network adds to GR-1
+        // without any return (the sparse rows' returns are small enough that λ·L_RTG nearly
+        // vanishes beside the dense one's).
+        Row {
+            rtg_weight: Some(0.0),
+            ..Row::new("ReinboT (λ = 0: no return)", Variant::Reinbot, Sparse)
+        },
         Row {
             conditioning: RtgConditioning::Value,
             ..Row::new("ReinboT (dense, full, value)", Variant::Reinbot, DenseFull)

@@ -5,6 +5,33 @@ use reinbot_core::RewardMode;
 use reinbot_reward::reward::RewardConfig;
 use reinbot_study::returns::rank_returns;
 
+/// Dense, full returns under `cfg` ranked on three articulated tasks, 3 episodes per quality
+/// level, seed 0.
+fn rank_three_tasks(cfg: &RewardConfig) -> Vec<reinbot_study::returns::TaskRanking> {
+    let tmp = tempfile::tempdir().unwrap();
+    let tasks: Vec<String> = ["open_drawer", "move_slider_left", "turn_off_led"]
+        .map(String::from)
+        .to_vec();
+    rank_returns(
+        &tasks,
+        3,
+        0,
+        cfg,
+        RewardMode::DenseFull,
+        &tmp.path().join("data"),
+    )
+    .unwrap()
+}
+
+/// The config file the repository ships under `configs/` is the preset it says it is.
+fn assert_ships_preset(file: &str, preset: &RewardConfig) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../configs")
+        .join(file);
+    let shipped: RewardConfig = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    assert_eq!(&shipped, preset, "configs/{file} is the preset");
+}
+
 #[test]
 fn each_task_is_ranked_and_the_sparse_return_pays_failures_nothing() {
     let tmp = tempfile::tempdir().unwrap();
@@ -40,27 +67,8 @@ fn each_task_is_ranked_and_the_sparse_return_pays_failures_nothing() {
 /// more: ρ −0.28 on open_drawer), so this can only pass with a return that ranks.
 #[test]
 fn the_ranked_dense_return_orders_behaviour_quality_within_each_task() {
-    let tmp = tempfile::tempdir().unwrap();
-    let tasks: Vec<String> = ["open_drawer", "move_slider_left", "turn_off_led"]
-        .map(String::from)
-        .to_vec();
-    let table = rank_returns(
-        &tasks,
-        3,
-        0,
-        &RewardConfig::ranked(),
-        RewardMode::DenseFull,
-        &tmp.path().join("data"),
-    )
-    .unwrap();
-    let file =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/reward_ranked.toml");
-    let shipped: RewardConfig = toml::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
-    assert_eq!(
-        shipped,
-        RewardConfig::ranked(),
-        "configs/reward_ranked.toml is the preset"
-    );
+    let table = rank_three_tasks(&RewardConfig::ranked());
+    assert_ships_preset("reward_ranked.toml", &RewardConfig::ranked());
     for r in &table {
         eprintln!(
             "{}: ρ start {:.2}, ρ progress {:.2}, mean RTG₀ {:?}",
@@ -80,6 +88,30 @@ fn the_ranked_dense_return_orders_behaviour_quality_within_each_task() {
     }
 }
 
+/// `untimed` pays completion on a success's last steps only, so its return-to-go is no
+/// countdown (R² on the share of the episode left ≤ 0.2, where `ranked`'s reaches 0.64 on these
+/// tasks) and still ranks behaviour (ρ ≥ 0.7); with completion paid that way at `ranked`'s
+/// weight 1.0 the dense terms drown it (ρ 0.26 … 0.60 on the eight articulated tasks).
+#[test]
+fn the_untimed_dense_return_ranks_behaviour_without_counting_down() {
+    let untimed = RewardConfig::preset(reinbot_core::RewardPreset::Untimed);
+    let table = rank_three_tasks(&untimed);
+    for r in &table {
+        eprintln!(
+            "{}: ρ start {:.2}, R² on time {:.2}, mean RTG₀ {:?}",
+            r.task, r.spearman_start, r.time_r2, r.mean_start
+        );
+        assert!(
+            r.spearman_start >= 0.7,
+            "{}: ρ {:.2}",
+            r.task,
+            r.spearman_start
+        );
+        assert!(r.time_r2 <= 0.2, "{}: R² on time {:.2}", r.task, r.time_r2);
+    }
+    assert_ships_preset("reward_untimed.toml", &untimed);
+}
+
 /// Sub-goals from the nearest clean demo of the task (`subgoal_source = "reference"`) cannot be
 /// earned by a failure: under the paper's weights, where an episode's own sub-goals let noisy
 /// demos out-earn the expert (ρ 0.15 / 0.27 / 0.40 on these tasks, seed 0), the same return
@@ -88,27 +120,12 @@ fn the_ranked_dense_return_orders_behaviour_quality_within_each_task() {
 /// through about half.
 #[test]
 fn reference_subgoals_are_not_earned_by_failures_and_make_the_papers_return_rank() {
-    let tmp = tempfile::tempdir().unwrap();
-    let tasks: Vec<String> = ["open_drawer", "move_slider_left", "turn_off_led"]
-        .map(String::from)
-        .to_vec();
-    let rank = |cfg: &RewardConfig, dir: &str| {
-        rank_returns(
-            &tasks,
-            3,
-            0,
-            cfg,
-            RewardMode::DenseFull,
-            &tmp.path().join(dir),
-        )
-        .unwrap()
-    };
     let reference = RewardConfig {
         subgoal_source: reinbot_core::SubgoalSource::Reference,
         ..RewardConfig::default()
     };
-    let own = rank(&RewardConfig::default(), "own");
-    let with_reference = rank(&reference, "reference");
+    let own = rank_three_tasks(&RewardConfig::default());
+    let with_reference = rank_three_tasks(&reference);
     for (o, r) in own.iter().zip(&with_reference) {
         eprintln!(
             "{}: ρ start own {:.2}, reference {:.2}; progress at the end {:?}",
@@ -137,12 +154,8 @@ fn reference_subgoals_are_not_earned_by_failures_and_make_the_papers_return_rank
             r.mean_progress
         );
     }
-    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../configs/reward_reference.toml");
-    let shipped: RewardConfig = toml::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
-    assert_eq!(
-        shipped,
-        RewardConfig::preset(reinbot_core::RewardPreset::Reference),
-        "configs/reward_reference.toml is the preset"
+    assert_ships_preset(
+        "reward_reference.toml",
+        &RewardConfig::preset(reinbot_core::RewardPreset::Reference),
     );
 }

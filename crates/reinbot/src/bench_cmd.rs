@@ -59,8 +59,11 @@ pub enum BenchCommand {
         #[arg(long, value_enum, default_value_t = reinbot_core::RewardMode::DenseFull)]
         reward_mode: reinbot_core::RewardMode,
         /// Reward config (TOML) [default: the defaults].
-        #[arg(long)]
+        #[arg(long, conflicts_with = "rewards")]
         config: Option<std::path::PathBuf>,
+        /// A named reward preset instead of a config file (the studies' `--rewards`).
+        #[arg(long, value_enum)]
+        rewards: Option<reinbot_core::RewardPreset>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         #[arg(long, default_value = "runs/bench-returns")]
@@ -227,6 +230,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             per_task,
             reward_mode,
             config,
+            rewards,
             seed,
             scratch,
             json,
@@ -236,7 +240,10 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             } else {
                 tasks
             };
-            let rewards = crate::reward_cmd::load_config(&config)?;
+            let rewards = match rewards {
+                Some(preset) => reinbot_reward::reward::RewardConfig::preset(preset),
+                None => crate::reward_cmd::load_config(&config)?,
+            };
             let table = reinbot_study::returns::rank_returns(
                 &tasks,
                 per_task,

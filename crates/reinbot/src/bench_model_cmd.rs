@@ -8,7 +8,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 use reinbot_core::Preset;
 use reinbot_model::ModelConfig;
-use reinbot_model::bench::{ModelBench, bench_model};
+use reinbot_model::bench::{
+    MatmulRate, ModelBench, bench_model, control_step_matmuls, matmul_rate,
+};
 use serde::Deserialize;
 
 #[derive(Args, Debug)]
@@ -48,6 +50,11 @@ pub struct ModelArgs {
     /// The twin's script.
     #[arg(long, default_value = "bench/torch_twin/twin.py")]
     twin: PathBuf,
+    /// Also time, per preset, the matrix products a batched control step for this many
+    /// environments is made of, beside a 1024³ product: how near the network's shapes come to
+    /// the best the CPU kernels do on this machine (GFLOP/s).
+    #[arg(long)]
+    matmul_envs: Option<usize>,
     #[arg(long)]
     json: bool,
 }
@@ -215,13 +222,50 @@ pub fn run(args: ModelArgs) -> Result<()> {
         }
         rows.push(row);
     }
+    let matmuls: Vec<(Preset, Vec<MatmulRate>)> = match args.matmul_envs {
+        Some(envs) => args
+            .presets
+            .iter()
+            .map(|p| {
+                let cfg = ModelConfig::for_preset(*p);
+                let rates = control_step_matmuls(&cfg, envs)
+                    .into_iter()
+                    .map(|[m, k, n]| matmul_rate(m, k, n, 5))
+                    .collect();
+                (*p, rates)
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    if !args.json {
+        for (p, rates) in &matmuls {
+            let shapes: Vec<String> = rates
+                .iter()
+                .map(|r| {
+                    let [m, k, n] = r.shape;
+                    format!("[{m}×{k}]·[{k}×{n}] {:.1}", r.gflops)
+                })
+                .collect();
+            println!(
+                "{} matrix products, GFLOP/s ({} envs; the last is the square baseline): {}",
+                p.name(),
+                args.matmul_envs.unwrap_or_default(),
+                shapes.join(", ")
+            );
+        }
+    }
     if args.json {
+        let matmuls: serde_json::Map<String, serde_json::Value> = matmuls
+            .iter()
+            .map(|(p, r)| Ok((p.name().to_string(), serde_json::to_value(r)?)))
+            .collect::<Result<_>>()?;
         println!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
                 "backend": "flex (CPU)",
                 "threads": threads,
                 "results": rows,
+                "matmuls": matmuls,
             }))?
         );
     } else if args.compare_torch {

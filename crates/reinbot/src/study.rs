@@ -79,6 +79,10 @@ pub struct StudyArgs {
     /// that ranks behaviour; `paper`: the paper's weights).
     #[arg(long, value_enum, default_value_t = RewardPreset::Ranked)]
     pub rewards: RewardPreset,
+    /// Reward the dataset with this config instead (TOML, fields of RewardConfig, e.g.
+    /// `configs/reward_ranked.toml` edited); the table's header then says `custom`.
+    #[arg(long, conflicts_with = "rewards")]
+    pub reward_config: Option<std::path::PathBuf>,
     /// Recollect the dataset and retrain everything.
     #[arg(long)]
     pub force: bool,
@@ -107,7 +111,10 @@ impl StudyArgs {
             progress: true,
             gifs: 2,
             command: std::env::args().collect::<Vec<_>>().join(" "),
-            rewards: RewardConfig::preset(self.rewards),
+            rewards: match &self.reward_config {
+                Some(_) => crate::reward_cmd::load_config(&self.reward_config)?,
+                None => RewardConfig::preset(self.rewards),
+            },
         })
     }
 }
@@ -228,6 +235,48 @@ impl TwoModeArgs {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        study: StudyArgs,
+    }
+
+    /// `--reward-config` rewards the study's data with a file's config; `--rewards` names a
+    /// preset; the two exclude each other, and a bad file is named in the error.
+    #[test]
+    fn a_study_takes_its_rewards_from_a_preset_or_a_config_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("rewards.toml");
+        std::fs::write(
+            &file,
+            "weights = [0.1, 0.1, 5e-6, 5.0]\nsmoothness = \"physical\"\n",
+        )
+        .unwrap();
+        let parse = |args: &[&str]| {
+            Cli::try_parse_from(std::iter::once("study").chain(args.iter().copied()))
+        };
+        let from_file = parse(&["--reward-config", file.to_str().unwrap()]).unwrap();
+        let rewards = from_file.study.config().unwrap().rewards;
+        assert_eq!(rewards.weights, [0.1, 0.1, 5e-6, 5.0]);
+        assert_eq!(
+            rewards.smoothness,
+            reinbot_reward::reward::SmoothnessUnits::Physical
+        );
+        let preset = parse(&["--rewards", "untimed"]).unwrap();
+        assert_eq!(
+            preset.study.config().unwrap().rewards,
+            RewardConfig::preset(RewardPreset::Untimed)
+        );
+        assert!(parse(&["--rewards", "paper", "--reward-config", "x.toml"]).is_err());
+        std::fs::write(&file, "weights = \"heavy\"\n").unwrap();
+        let err = format!("{:#}", from_file.study.config().unwrap_err());
+        assert!(
+            err.contains("rewards.toml") && err.contains("RewardConfig"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn row_patterns_split_on_semicolons_or_commas_unless_the_whole_argument_names_a_row() {
