@@ -159,3 +159,36 @@ fn reference_subgoals_are_not_earned_by_failures_and_make_the_papers_return_rank
         &RewardConfig::preset(reinbot_core::RewardPreset::Reference),
     );
 }
+
+/// The README's controls read `configs/reward_ranked_over12.toml` and
+/// `configs/reward_ranked_completion5.toml` as `ranked` rescaled; a drifted file would make their
+/// rows measure something else.
+#[test]
+fn the_rescaled_experiment_configs_are_ranked_rescaled() {
+    let ranked = RewardConfig::ranked();
+    let over12 = RewardConfig {
+        weights: ranked.weights.map(|w| w / 12.0),
+        ..ranked.clone()
+    };
+    let load = |file: &str| -> RewardConfig {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../configs")
+            .join(file);
+        toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    };
+    let shipped = load("reward_ranked_over12.toml");
+    for (got, want) in shipped.weights.iter().zip(over12.weights) {
+        assert!((got - want).abs() <= 1e-6 * want.abs(), "{got} vs {want}");
+    }
+    assert_eq!(
+        RewardConfig {
+            weights: over12.weights,
+            ..shipped
+        },
+        over12,
+        "only the weights differ from ranked"
+    );
+    let mut completion5 = ranked.clone();
+    completion5.weights[3] = 5.0;
+    assert_ships_preset("reward_ranked_completion5.toml", &completion5);
+}
