@@ -23,13 +23,21 @@ fn rank_three_tasks(cfg: &RewardConfig) -> Vec<reinbot_study::returns::TaskRanki
     .unwrap()
 }
 
-/// The config file the repository ships under `configs/` is the preset it says it is.
-fn assert_ships_preset(file: &str, preset: &RewardConfig) {
+/// The reward config the repository ships as `configs/{file}`.
+fn shipped_config(file: &str) -> RewardConfig {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../configs")
         .join(file);
-    let shipped: RewardConfig = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    assert_eq!(&shipped, preset, "configs/{file} is the preset");
+    toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The config file the repository ships under `configs/` is the preset it says it is.
+fn assert_ships_preset(file: &str, preset: &RewardConfig) {
+    assert_eq!(
+        &shipped_config(file),
+        preset,
+        "configs/{file} is the preset"
+    );
 }
 
 #[test]
@@ -170,13 +178,7 @@ fn the_rescaled_experiment_configs_are_ranked_rescaled() {
         weights: ranked.weights.map(|w| w / 12.0),
         ..ranked.clone()
     };
-    let load = |file: &str| -> RewardConfig {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../configs")
-            .join(file);
-        toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-    };
-    let shipped = load("reward_ranked_over12.toml");
+    let shipped = shipped_config("reward_ranked_over12.toml");
     for (got, want) in shipped.weights.iter().zip(over12.weights) {
         assert!((got - want).abs() <= 1e-6 * want.abs(), "{got} vs {want}");
     }
