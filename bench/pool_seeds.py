@@ -13,8 +13,9 @@ vary, as `reinbot bench` prints it. Standard library only.
 
 A folder given as FOLDER=TAG has its rows named "row [TAG]", so the same row trained under two
 settings (say two reward configs) stays apart; a row already read from an earlier folder for
-the same seed with the same results is skipped (a baseline copied into both). --baseline ROW compares every row with
-that one instead of GR-1 (all data):
+the same seed with the same results is skipped (a baseline copied into both). GR-1 reads no
+reward, so GR-1 (all data) is the baseline of every row at every seed it has in any folder,
+tagged or not. --baseline ROW compares every row with that one (its untagged row) instead:
 
     python3 bench/pool_seeds.py runs/table1-long-5to7 runs/table1-long-8to9 \
         runs/table1-untimed=untimed --baseline "ReinboT (dense, full)"
@@ -27,9 +28,17 @@ import statistics
 from pathlib import Path
 
 BASELINE = "GR-1 (all data)"
-# Student's t, 0.975 quantile, for 1..10 degrees of freedom (more seeds use the 10-dof value,
-# a slightly wider interval).
-T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228]
+# Student's t, 0.975 quantile, for 1..30 degrees of freedom (the table `reinbot bench` uses,
+# reinbot-eval's stats.rs); above 30, its approximation 1.96 + 2.5 / dof.
+T975 = [
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+    2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+    2.052, 2.048, 2.045, 2.042,
+]
+
+
+def t975(dof):
+    return T975[dof - 1] if dof <= len(T975) else 1.96 + 2.5 / dof
 
 
 def chain_lengths(result):
@@ -54,7 +63,7 @@ def versus_baseline(results, baseline):
     mean = sum(d) / len(d)
     cell = f"{mean:+.2f}"
     if len(d) >= 2:
-        half = T975[min(len(d) - 1, len(T975)) - 1] * statistics.stdev(d) / len(d) ** 0.5
+        half = t975(len(d) - 1) * statistics.stdev(d) / len(d) ** 0.5
         cell = f"**{cell}**" if mean - half > 0 else cell
         cell += f" ({mean - half:+.2f} … {mean + half:+.2f})"
     return f"{cell}, ahead on {sum(x > 0 for x in d)} of {len(d)}"
@@ -67,12 +76,14 @@ def same_run(a, b):
 
 
 def read_rows(folders):
-    """Row name -> its results, one per seed, in the order the folders are given."""
-    rows = {}
+    """Row name -> its results, one per seed, in the order the folders are given; and every
+    result read, duplicates included, as policy -> seed -> results."""
+    rows, by_policy = {}, {}
     for folder in folders:
         path_part, _, tag = folder.partition("=")
         for path in sorted(Path(path_part).glob("seed-*/*/results.json")):
             result = json.loads(path.read_text())
+            by_policy.setdefault(result["policy"], {}).setdefault(result["seed"], []).append(result)
             if any(same_run(r, result) for found in rows.values() for r in found):
                 continue
             name = f"{result['policy']} [{tag}]" if tag else result["policy"]
@@ -81,11 +92,28 @@ def read_rows(folders):
             rows.setdefault(name, []).append(result)
     if not rows:
         raise SystemExit(f"no seed-*/*/results.json under {', '.join(folders)}")
-    return rows
+    return rows, by_policy
+
+
+def baseline_runs(rows, by_policy, baseline):
+    """The baseline's result per seed. GR-1 reads no reward, so a GR-1 baseline also takes the
+    seeds it has only under a tag (a folder run with another reward config), wherever every
+    run of it at that seed agrees; any other baseline is its untagged row alone."""
+    found = {r["seed"]: r for r in rows.get(baseline, [])}
+    if baseline.startswith("GR-1"):
+        for seed, runs in by_policy.get(baseline, {}).items():
+            if seed not in found and all(same_run(runs[0], r) for r in runs):
+                found[seed] = runs[0]
+    return list(found.values())
+
+
+def is_baseline(results, base):
+    return all(any(same_run(r, b) for b in base) for r in results)
 
 
 def main(folders, baseline):
-    rows = read_rows(folders)
+    rows, by_policy = read_rows(folders)
+    base = baseline_runs(rows, by_policy, baseline)
     rng = random.Random(0)
     print(f"| row | seeds | chains | avg len (95% CI) | per seed | Δ vs {baseline} (95% CI over seeds) |")
     print("|---|---|---|---|---|---|")
@@ -101,7 +129,7 @@ def main(folders, baseline):
         print(
             f"| {name} | {seeds} | {len(chains)} | {mean:.2f} "
             f"({means[99]:.2f}–{means[3899]:.2f}) | {per_seed} | "
-            + ("–" if name == baseline or baseline not in rows else versus_baseline(results, rows[baseline]))
+            + ("–" if name == baseline or not base or is_baseline(results, base) else versus_baseline(results, base))
             + " |"
         )
 

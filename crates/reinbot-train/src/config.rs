@@ -66,7 +66,10 @@ pub struct DataConfig {
     pub shift_pad: Vec<usize>,
     /// Cache a frozen ViT's features per frame (augmentation is then off for those frames).
     pub feature_cache: bool,
-    /// Decoded-episode cache (MB).
+    /// Decoded-episode cache (MB). Windows are drawn at random over the whole dataset, so a
+    /// budget below its decoded size re-reads and re-decodes episodes on every step: the
+    /// `calvin` recipe decodes to ~2.7 GB of camera frames, and training tiny with both cameras
+    /// on it ran 1.5× slower at 2 GB than at 4 GB (the same losses).
     pub cache_mb: usize,
     /// Indices of `observation.state` that form the arm state (GR-1: tcp xyz + euler).
     pub state_arm: Vec<usize>,
@@ -144,7 +147,7 @@ impl TrainConfig {
                 augment: true,
                 shift_pad: pads,
                 feature_cache: model.vision.frozen,
-                cache_mb: 2048,
+                cache_mb: 4096,
                 state_arm: (0..6).collect(),
                 state_gripper: 11,
                 action_gripper: 4,
