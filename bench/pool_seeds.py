@@ -129,7 +129,7 @@ def main(folders, baseline):
         print(
             f"| {name} | {seeds} | {len(chains)} | {mean:.2f} "
             f"({means[99]:.2f}–{means[3899]:.2f}) | {per_seed} | "
-            + ("–" if name == baseline or not base or is_baseline(results, base) else versus_baseline(results, base))
+            + ("–" if not base or is_baseline(results, base) else versus_baseline(results, base))
             + " |"
         )
 
