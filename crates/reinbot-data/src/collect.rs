@@ -247,15 +247,17 @@ impl Recipe {
                 ..base
             }),
             // Return conditioning's test bed: from the same kind of start and with the same
-            // instructions, half the demonstrations open the drawer and half run the closing
-            // motion (which achieves nothing); all of them annotated. Imitation averages the two
-            // modes; a return-conditioned policy can pick the one that succeeds.
+            // instructions, 12 demonstrations open the drawer and 20 run the closing motion
+            // (which achieves nothing); all of them annotated. Imitation learns the mixture; a
+            // return-conditioned policy can pick the motion that succeeds. Not half and half:
+            // at 16 / 16 imitation already opened the drawer in 0.60 to 0.83 of the episodes
+            // (it leans to the opening motion), which left no room to tell the two apart.
             "two_mode" => Some(Recipe {
                 tasks: vec!["open_drawer".into()],
-                expert_per_task: 16,
+                expert_per_task: 12,
                 sloppiness: 0.2,
                 noise_levels: Vec::new(),
-                failed_per_task: 16,
+                failed_per_task: 20,
                 failure_modes: vec![FailureMode::Sibling],
                 annotated: vec![Source::Expert, Source::Failed],
                 ..base

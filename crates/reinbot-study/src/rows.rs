@@ -267,8 +267,8 @@ pub fn table2_rows() -> Vec<Row> {
     .collect()
 }
 
-/// Return conditioning on data where, from the same start and instruction, half the
-/// demonstrations succeed and half fail the same way (the `two_mode` recipe): imitation
+/// Return conditioning on data where, from the same start and instruction, 12 demonstrations
+/// succeed and 20 fail the same way (the `two_mode` recipe): imitation
 /// against ReinboT's two ways of conditioning actions, under the sparse and the dense return.
 pub fn two_mode_rows() -> Vec<Row> {
     use RewardMode::*;

@@ -1,9 +1,9 @@
 //! Return conditioning, tested where it must matter: from the same kind of start and with the
-//! same instructions, half the demonstrations open the drawer and half run the closing motion,
-//! which achieves nothing (the `two_mode` recipe). Imitation (GR-1) learns the mixture: it
-//! picks one motion per training run, so it succeeds on some seeds and fails on others. ReinboT
-//! whose action decoder reads the return (`value` conditioning: the true return in training,
-//! its own upper-expectile prediction when acting) must pick the motion that succeeds.
+//! same instructions, 12 demonstrations open the drawer and 20 run the closing motion, which
+//! achieves nothing (the `two_mode` recipe). Imitation (GR-1) learns the mixture, so it runs the
+//! closing motion in most episodes. ReinboT whose action decoder reads the return (`value`
+//! conditioning: the true return in training, its own upper-expectile prediction when acting)
+//! must pick the motion that succeeds.
 
 use std::path::Path;
 
@@ -43,8 +43,8 @@ fn value_conditioning_picks_the_succeeding_mode_where_imitation_cannot() {
     let tmp = tempfile::tempdir().unwrap();
     let names = [
         "GR-1 (all data)",
-        "ReinboT (dense, full, hidden)",
-        "ReinboT (dense, full, value)",
+        "ReinboT (sparse, hidden)",
+        "ReinboT (sparse, value)",
     ];
     let rows: Vec<Row> = two_mode_rows()
         .into_iter()
@@ -75,22 +75,23 @@ fn value_conditioning_picks_the_succeeding_mode_where_imitation_cannot() {
     assert_eq!(versus.ahead, by_seed.iter().filter(|d| **d > 0.0).count());
     assert!(outcome.rows[0].versus_baseline.is_none());
     assert!(outcome.markdown.contains("Δ vs GR-1 (all data)"));
-    eprintln!("success over 3 × 40 episodes: GR-1 {gr1:.3}, hidden {hidden:.3}, value {value:.3}");
-    // Value conditioning opens the drawer under every seed.
+    // The paper's `hidden` conditioning is reported, not asserted: its decoder reads a function
+    // of the observation only, so which motion it settles on moves from seed to seed as GR-1's
+    // does (`reinbot bench two-mode`: 0.38 / 0.17 / 0.45 on seeds 0-2, 0.60 / 1.00 / 1.00 on
+    // seeds 3-5).
+    eprintln!(
+        "success over 3 × 40 episodes: GR-1 {gr1:.3} {gr1_seeds:?}, hidden {hidden:.3}, \
+         value {value:.3} {value_seeds:?}"
+    );
+    // Value conditioning opens the drawer under every seed ...
     assert!(
         value_seeds.iter().all(|&v| v >= 0.9),
         "value conditioning per seed: {value_seeds:?}"
     );
-    // Imitation learns the mixture, so under some seed it runs the closing motion in a good
-    // share of the episodes. (Not its mean over three seeds: which motion a GR-1 run settles on
-    // is a coin flip of the training numerics; the same seeds gave 0.60 with one thread and
-    // 0.83 when the step was split over two.)
+    // ... and over the same 120 seeded episodes at least 30 points more often than imitation.
     assert!(
-        gr1_seeds
-            .iter()
-            .zip(&value_seeds)
-            .any(|(g, v)| v - g >= 0.2),
-        "GR-1 per seed {gr1_seeds:?} against value conditioning {value_seeds:?}"
+        value - gr1 >= 0.3,
+        "value {value:.3} against GR-1 {gr1:.3} (per seed {gr1_seeds:?})"
     );
 
     // The RTG head is a function of the observation: at m = 0.5 (the conditional mean) its

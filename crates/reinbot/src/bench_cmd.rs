@@ -20,8 +20,8 @@ pub enum BenchCommand {
     /// Fig. 5: ReinboT trained with expectile m = 0.5, 0.7, 0.9, 0.99; their predicted RTG
     /// against the dataset's in one histogram (runs/fig5/rtg_predicted_vs_data.png).
     Fig5(crate::study::StudyArgs),
-    /// Return conditioning where imitation must fail: from the same start and instruction half
-    /// the demos open the drawer and half run the closing motion. GR-1 against ReinboT with the
+    /// Return conditioning where imitation must fail: from the same start and instruction 12
+    /// demos open the drawer and 20 run the closing motion. GR-1 against ReinboT with the
     /// paper's `hidden` and our `value` conditioning, sparse and dense returns, seeds 0, 1, 2.
     TwoMode(crate::study::TwoModeArgs),
     /// The sub-goal detector against the simulator experts' recorded phase boundaries, at

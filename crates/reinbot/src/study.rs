@@ -178,13 +178,13 @@ pub fn run_rows(
     Ok(())
 }
 
-/// `reinbot bench two-mode`: return conditioning where imitation must fail half the time.
+/// `reinbot bench two-mode`: return conditioning where imitation fails most of the time.
 #[derive(Args, Clone)]
 pub struct TwoModeArgs {
     /// Output folder (dataset, runs, tables).
     #[arg(long, default_value = "runs/two-mode")]
     pub out: PathBuf,
-    /// Data recipe (the built-in `two_mode`: open_drawer, 16 clean demos and 16 that run the
+    /// Data recipe (the built-in `two_mode`: open_drawer, 12 clean demos and 20 that run the
     /// closing motion, all annotated).
     #[arg(long, default_value = "two_mode")]
     pub recipe: String,
