@@ -200,11 +200,11 @@ vocabulary! {
 
 impl Default for RtgScale {
     /// The paper's scale. Measured on `reinbot bench two-mode` (its former 16 / 16 split; tiny,
-    /// 1500 steps, seeds 0, 1, 2, 40 episodes each): with raw targets ReinboT (dense, full, value) succeeds 1.00 / 1.00 /
-    /// 1.00 and the paper's `hidden` conditioning 0.62 / 1.00 / 1.00, where targets divided by
-    /// the dataset's largest return gave 1.00 / 1.00 / 0.30 and 0.45 / 0.50 / 1.00: a return
-    /// the decoder reads in its own units tells the modes apart. The RTG head still fits
-    /// (held-out R² 0.88 raw, 0.97 normalised).
+    /// 1500 steps, seeds 0, 1, 2, 40 episodes each): with raw targets ReinboT (dense, full,
+    /// value) succeeds 1.00 / 1.00 / 1.00 and the paper's `hidden` conditioning 0.62 / 1.00 /
+    /// 1.00, where targets divided by the dataset's largest return gave 1.00 / 1.00 / 0.30 and
+    /// 0.45 / 0.50 / 1.00: a return the decoder reads in its own units tells the modes apart.
+    /// The RTG head still fits (held-out R² 0.88 raw, 0.97 normalised).
     fn default() -> Self {
         RtgScale::Raw
     }

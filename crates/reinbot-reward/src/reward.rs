@@ -88,9 +88,9 @@ impl RewardConfig {
     /// step under action noise 0.15 ≈ 0.65), completion weighted 1.0 so that a smooth failure
     /// ranks below a jerky success. `reinbot bench returns --per-task 4` (eight articulated
     /// tasks): Spearman ρ of quality vs RTG₀ 0.82 … 0.98 on seeds 0 and 1, where the paper's
-    /// defaults give −0.63 … 0.08. Not the default: on `reinbot bench two-mode` (16 / 16 split) it
-    /// makes return conditioning worse (value 0.67 where the paper's reward gives 1.00); on `reinbot demo`'s
-    /// data it puts ReinboT ahead of GR-1.
+    /// defaults give −0.63 … 0.08. Not the default: on `reinbot bench two-mode` (16 / 16
+    /// split) it makes return conditioning worse (value 0.67 where the paper's reward gives
+    /// 1.00); on `reinbot demo`'s data it puts ReinboT ahead of GR-1.
     pub fn preset(preset: reinbot_core::RewardPreset) -> Self {
         match preset {
             reinbot_core::RewardPreset::Paper => Self::default(),
