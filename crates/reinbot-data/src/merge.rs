@@ -4,6 +4,7 @@
 //! and the statistics. `reinbot dataset convert`: one dataset with its cameras stored the
 //! other way (PNG frames or MP4 video).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::DataError;
@@ -43,6 +44,9 @@ pub fn merge(
             path.display()
         )));
     }
+    for (path, ds) in inputs.iter().zip(&datasets).skip(1) {
+        check_same_columns(first, &datasets[0], path, ds)?;
+    }
     let total: usize = datasets.iter().map(|d| d.num_episodes()).sum();
     let mut writer = DatasetWriter::create(out, WriterOptions::like(&datasets[0], overwrite))?;
     let mut done = 0;
@@ -54,6 +58,63 @@ pub fn merge(
         }
     }
     writer.finish()
+}
+
+/// Refuses, before anything is written, an input whose columns (names and shapes) differ from
+/// the first input's: every episode of a dataset has the same columns, so the writer would
+/// otherwise stop at the first such episode after copying all before it.
+fn check_same_columns(
+    first_path: &Path,
+    first: &LeRobotDataset,
+    path: &Path,
+    ds: &LeRobotDataset,
+) -> Result<(), DataError> {
+    let columns = |ds: &LeRobotDataset| -> BTreeMap<String, Vec<usize>> {
+        ds.features()
+            .iter()
+            .map(|(k, f)| (k.clone(), f.shape.clone()))
+            .collect()
+    };
+    let (want, got) = (columns(first), columns(ds));
+    if want == got {
+        return Ok(());
+    }
+    let listed = |keys: &[&String]| {
+        keys.iter()
+            .map(|k| format!("`{k}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let lacks: Vec<&String> = want.keys().filter(|k| !got.contains_key(*k)).collect();
+    let adds: Vec<&String> = got.keys().filter(|k| !want.contains_key(*k)).collect();
+    let reshaped: Vec<&String> = got
+        .iter()
+        .filter(|(k, shape)| want.get(*k).is_some_and(|w| w != *shape))
+        .map(|(k, _)| k)
+        .collect();
+    let mut parts = Vec::new();
+    if !lacks.is_empty() {
+        parts.push(format!("lacks {}", listed(&lacks)));
+    }
+    if !adds.is_empty() {
+        parts.push(format!("adds {}", listed(&adds)));
+    }
+    if !reshaped.is_empty() {
+        parts.push(format!("has another shape for {}", listed(&reshaped)));
+    }
+    let rewarded = |k: &&String| k.starts_with("reward.") || k.starts_with("rtg.");
+    let hint = if lacks.iter().chain(&adds).any(rewarded) {
+        "; one input is rewarded and the other is not: merge the datasets as collected, then \
+         run `reinbot reward` on the result"
+    } else {
+        ""
+    };
+    Err(DataError::Invalid(format!(
+        "{}: meta/info.json field `features` {} against {}, expected the same columns{hint}",
+        path.display(),
+        parts.join(" and "),
+        first_path.display(),
+    )))
 }
 
 /// Rewrites `input` to `out` (atomically) with its cameras as `video` encodes them, or as PNG

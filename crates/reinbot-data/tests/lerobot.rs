@@ -524,12 +524,45 @@ fn merging_datasets_keeps_every_episode_in_order_and_refuses_another_frame_rate(
     }
     // Another frame rate is refused, naming the file and the field.
     let c = write_at("c", 5..6, 30);
-    let err =
-        reinbot_data::merge::merge(&[a, c.clone()], &dir.path().join("bad"), false, &|_, _| {})
-            .unwrap_err()
-            .to_string();
+    let err = reinbot_data::merge::merge(
+        &[a.clone(), c.clone()],
+        &dir.path().join("bad"),
+        false,
+        &|_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
     assert!(
         err.contains(&c.display().to_string()) && err.contains("`fps` is 30"),
+        "{err}"
+    );
+    assert!(!dir.path().join("bad").exists());
+    // A rewarded input beside one as collected is refused before anything is written, naming
+    // the input, the column and what to do.
+    let rewarded = dir.path().join("rewarded");
+    let mut w = DatasetWriter::create(&rewarded, WriterOptions::default()).unwrap();
+    let mut ep = generated_episode(6, 8);
+    ep.columns.insert(
+        "reward.sparse".into(),
+        Column::F32 {
+            dim: 1,
+            values: vec![0.0; 8],
+        },
+    );
+    w.add(&ep).unwrap();
+    w.finish().unwrap();
+    let err = reinbot_data::merge::merge(
+        &[a, rewarded.clone()],
+        &dir.path().join("bad"),
+        false,
+        &|_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains(&rewarded.display().to_string())
+            && err.contains("adds `reward.sparse`")
+            && err.contains("reinbot reward"),
         "{err}"
     );
     assert!(!dir.path().join("bad").exists());
