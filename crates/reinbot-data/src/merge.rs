@@ -44,8 +44,15 @@ pub fn merge(
             path.display()
         )));
     }
-    for (path, ds) in inputs.iter().zip(&datasets).skip(1) {
-        check_same_columns(first, &datasets[0], path, ds)?;
+    // An input without episodes (say an empty shard) records no columns to compare.
+    let mut filled = inputs
+        .iter()
+        .zip(&datasets)
+        .filter(|(_, d)| d.num_episodes() > 0);
+    if let Some((reference_path, reference)) = filled.next() {
+        for (path, ds) in filled {
+            check_same_columns(reference_path, reference, path, ds)?;
+        }
     }
     let total: usize = datasets.iter().map(|d| d.num_episodes()).sum();
     let mut writer = DatasetWriter::create(out, WriterOptions::like(&datasets[0], overwrite))?;
@@ -61,11 +68,11 @@ pub fn merge(
 }
 
 /// Refuses, before anything is written, an input whose columns (names and shapes) differ from
-/// the first input's: every episode of a dataset has the same columns, so the writer would
-/// otherwise stop at the first such episode after copying all before it.
+/// those of the first input with episodes: every episode of a dataset has the same columns, so
+/// the writer would otherwise stop at the first such episode after copying all before it.
 fn check_same_columns(
-    first_path: &Path,
-    first: &LeRobotDataset,
+    reference_path: &Path,
+    reference: &LeRobotDataset,
     path: &Path,
     ds: &LeRobotDataset,
 ) -> Result<(), DataError> {
@@ -75,7 +82,7 @@ fn check_same_columns(
             .map(|(k, f)| (k.clone(), f.shape.clone()))
             .collect()
     };
-    let (want, got) = (columns(first), columns(ds));
+    let (want, got) = (columns(reference), columns(ds));
     if want == got {
         return Ok(());
     }
@@ -113,7 +120,7 @@ fn check_same_columns(
         "{}: meta/info.json field `features` {} against {}, expected the same columns{hint}",
         path.display(),
         parts.join(" and "),
-        first_path.display(),
+        reference_path.display(),
     )))
 }
 
