@@ -522,21 +522,22 @@ fn merging_datasets_keeps_every_episode_in_order_and_refuses_another_frame_rate(
         assert_eq!(got.columns, expected.columns, "episode {i}");
         assert_eq!(got.images, expected.images, "episode {i}");
     }
+    // A refused merge leaves no output; its message.
+    let refused = |inputs: &[PathBuf]| {
+        let bad = dir.path().join("bad");
+        let err = reinbot_data::merge::merge(inputs, &bad, false, &|_, _| {})
+            .unwrap_err()
+            .to_string();
+        assert!(!bad.exists(), "{err}");
+        err
+    };
     // Another frame rate is refused, naming the file and the field.
     let c = write_at("c", 5..6, 30);
-    let err = reinbot_data::merge::merge(
-        &[a.clone(), c.clone()],
-        &dir.path().join("bad"),
-        false,
-        &|_, _| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let err = refused(&[a.clone(), c.clone()]);
     assert!(
         err.contains(&c.display().to_string()) && err.contains("`fps` is 30"),
         "{err}"
     );
-    assert!(!dir.path().join("bad").exists());
     // A rewarded input beside one as collected is refused before anything is written, naming
     // the input, the column and what to do.
     let rewarded = dir.path().join("rewarded");
@@ -551,21 +552,13 @@ fn merging_datasets_keeps_every_episode_in_order_and_refuses_another_frame_rate(
     );
     w.add(&ep).unwrap();
     w.finish().unwrap();
-    let err = reinbot_data::merge::merge(
-        &[a, rewarded.clone()],
-        &dir.path().join("bad"),
-        false,
-        &|_, _| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let err = refused(&[a, rewarded.clone()]);
     assert!(
         err.contains(&rewarded.display().to_string())
             && err.contains("adds `reward.sparse`")
             && err.contains("reinbot reward"),
         "{err}"
     );
-    assert!(!dir.path().join("bad").exists());
     // An existing output is kept unless replacing it is asked for.
     let again = reinbot_data::merge::merge(&[b], &merged, false, &|_, _| {});
     assert!(again.is_err());
