@@ -11,8 +11,9 @@
 //! - [`calvin`]: CALVIN's npz format imported.
 //! - [`merge`]: several datasets written as one.
 //! - [`window`]: training windows (history, action chunks, future frame) over a bounded
-//!   episode cache.
+//!   episode cache, sized by [`cache_budget`].
 
+pub mod cache_budget;
 pub mod calvin;
 #[cfg(feature = "collect")]
 pub mod collect;

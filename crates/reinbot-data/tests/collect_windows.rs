@@ -184,6 +184,38 @@ fn windows_pad_history_and_chunks_with_masks_and_respect_the_memory_budget() {
 }
 
 #[test]
+fn the_auto_cache_budget_holds_the_whole_dataset_so_a_second_pass_reads_nothing() {
+    use reinbot_data::cache_budget::{auto_budget, decoded_bytes};
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    collect(&tiny(), &root, 3, false, &|_, _| {}).unwrap();
+    let ds = LeRobotDataset::open(&root).unwrap();
+    let estimate = decoded_bytes(&ds, |_| true);
+    let budget = auto_budget(estimate, Some(usize::MAX / 4));
+    let loader = WindowLoader::new(ds, WindowSpec::default(), budget, |_| true);
+    for pass in 0..2 {
+        for i in (0..loader.len()).step_by(5) {
+            loader.window(i).unwrap();
+        }
+        assert_eq!(
+            loader.disk_reads(),
+            loader.dataset().num_episodes(),
+            "pass {pass}: every episode read once"
+        );
+    }
+    // The estimate from info.json is what the decoded episodes really take.
+    let held = loader.cached_bytes() as f64;
+    assert!(
+        (held / estimate as f64 - 1.0).abs() < 0.05,
+        "estimated {estimate} bytes, the cache holds {held}"
+    );
+    // Only the kept episodes count.
+    let first_only = decoded_bytes(loader.dataset(), |i| i == 0);
+    let len0 = loader.dataset().episodes()[0].length;
+    assert_eq!(first_only, estimate / loader.len() * len0);
+}
+
+#[test]
 fn the_articulated_recipe_file_is_the_builtin_written_out() {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes/articulated.toml");

@@ -66,11 +66,13 @@ pub struct DataConfig {
     pub shift_pad: Vec<usize>,
     /// Cache a frozen ViT's features per frame (augmentation is then off for those frames).
     pub feature_cache: bool,
-    /// Decoded-episode cache (MB). Windows are drawn at random over the whole dataset, so a
-    /// budget below its decoded size re-reads and re-decodes episodes on every step: the
-    /// `calvin` recipe decodes to ~2.7 GB of camera frames, and training tiny with both cameras
-    /// on it ran 1.5× slower at 2 GB than at 4 GB (the same losses).
-    pub cache_mb: usize,
+    /// Decoded-episode cache (MB); unset, it holds the whole decoded dataset, up to half the
+    /// memory available at the start ([`reinbot_data::cache_budget::auto_budget`]). Windows are
+    /// drawn at random over the whole dataset, so a budget below its decoded size re-reads and
+    /// re-decodes episodes on almost every step: training tiny with both cameras on the
+    /// `calvin` recipe (~2.7 GB decoded) ran 1.5× slower at 2 GB than at 4 GB.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cache_mb: Option<usize>,
     /// Indices of `observation.state` that form the arm state (GR-1: tcp xyz + euler).
     pub state_arm: Vec<usize>,
     /// Index of `observation.state` whose sign is the gripper state (> 0 open).
@@ -147,7 +149,7 @@ impl TrainConfig {
                 augment: true,
                 shift_pad: pads,
                 feature_cache: model.vision.frozen,
-                cache_mb: 4096,
+                cache_mb: None,
                 state_arm: (0..6).collect(),
                 state_gripper: 11,
                 action_gripper: 4,

@@ -10,6 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use reinbot_core::processor::{Processor, image_chw};
+use reinbot_data::cache_budget::{auto_budget, available_memory, decoded_bytes};
 use reinbot_data::episode::{ACTION, ENV_STATE, STATE};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::window::{Window, WindowLoader, WindowSpec};
@@ -77,6 +78,43 @@ pub struct TrainData {
     derived: Mutex<Derived>,
 }
 
+/// The decoded-episode cache's size in bytes: the configured `cache_mb`, or enough for the
+/// episodes that go in (up to half the available memory). Logged, with a warning when the
+/// data will not fit, because a cache that thrashes slows training many times over.
+fn episode_cache_budget(
+    ds: &LeRobotDataset,
+    cfg: &TrainConfig,
+    keep: impl Fn(usize) -> bool,
+) -> usize {
+    let decoded = decoded_bytes(ds, keep);
+    let available = available_memory();
+    let budget = match cfg.data.cache_mb {
+        Some(mb) => mb << 20,
+        None => auto_budget(decoded, available),
+    };
+    let mb = |b: usize| b >> 20;
+    tracing::info!(
+        "episode cache {} MB for {} MB of decoded episodes ({})",
+        mb(budget),
+        mb(decoded),
+        available.map_or("available memory unknown".to_string(), |a| format!(
+            "{} MB available",
+            mb(a)
+        ))
+    );
+    if budget < decoded {
+        tracing::warn!(
+            "{}: the episode cache ({} MB) holds {:.0}% of the decoded episodes ({} MB), so \
+             random windows will re-read episodes from disk; raise data.cache_mb or free memory",
+            cfg.data.dataset.display(),
+            mb(budget),
+            100.0 * budget as f64 / decoded as f64,
+            mb(decoded)
+        );
+    }
+    budget
+}
+
 impl TrainData {
     pub fn open(cfg: &TrainConfig, model: &ModelConfig) -> Result<Self, TrainError> {
         let ds = LeRobotDataset::open(&cfg.data.dataset)?;
@@ -114,7 +152,8 @@ impl TrainData {
             chunk: model.embodiment.chunk,
             future: model.image_decoder.as_ref().map_or(1, |d| d.future),
         };
-        let loader = WindowLoader::new(ds, spec, cfg.data.cache_mb << 20, |i| keep[i]);
+        let budget = episode_cache_budget(&ds, cfg, |i| keep[i]);
+        let loader = WindowLoader::new(ds, spec, budget, |i| keep[i]);
         let (mut train, mut val) = (Vec::new(), Vec::new());
         for w in 0..loader.len() {
             let (e, _) = loader.position(w);

@@ -144,9 +144,10 @@ pub enum DatasetCommand {
         history: usize,
         #[arg(long, default_value_t = 5)]
         chunk: usize,
-        /// Episode cache budget in MB.
-        #[arg(long, default_value_t = 2048)]
-        budget_mb: usize,
+        /// Episode cache budget in MB [default: the decoded dataset, up to half the available
+        /// memory, as training sizes it].
+        #[arg(long)]
+        budget_mb: Option<usize>,
         #[arg(long, default_value_t = 5000)]
         windows: usize,
         #[arg(long)]
@@ -462,7 +463,16 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                 chunk,
                 ..Default::default()
             };
-            let loader = WindowLoader::new(ds, spec, budget_mb << 20, |_| true);
+            let budget = budget_mb.map_or_else(
+                || {
+                    use reinbot_data::cache_budget::{
+                        auto_budget, available_memory, decoded_bytes,
+                    };
+                    auto_budget(decoded_bytes(&ds, |_| true), available_memory())
+                },
+                |mb| mb << 20,
+            );
+            let loader = WindowLoader::new(ds, spec, budget, |_| true);
             anyhow::ensure!(!loader.is_empty(), "{} has no frames", dir.display());
             let n = windows.min(loader.len());
             // A fixed stride through the dataset, like a shuffled epoch touches every episode.
@@ -482,14 +492,16 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                 "windows": n, "history": history, "chunk": chunk,
                 "windows_per_s_cold": cold, "windows_per_s_warm": warm,
                 "episode_reads": loader.disk_reads(), "cached_mb": loader.cached_bytes() as f64 / 1e6,
+                "budget_mb": budget >> 20,
             });
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
                 println!(
-                    "{n} windows (history {history}, chunk {chunk}): {cold:.0} windows/s cold, {warm:.0} windows/s warm; {} episode reads, {:.1} MB cached",
+                    "{n} windows (history {history}, chunk {chunk}): {cold:.0} windows/s cold, {warm:.0} windows/s warm; {} episode reads, {:.1} MB cached of a {} MB budget",
                     loader.disk_reads(),
-                    loader.cached_bytes() as f64 / 1e6
+                    loader.cached_bytes() as f64 / 1e6,
+                    budget >> 20
                 );
             }
         }
