@@ -7,6 +7,7 @@
 //! The budget is therefore sized from the data, not fixed.
 
 use crate::lerobot::LeRobotDataset;
+use crate::lerobot::info::INDEX_COLUMNS;
 
 /// Headroom over the estimated decoded size (the estimate ignores per-allocation overhead).
 const HEADROOM: f64 = 1.1;
@@ -16,10 +17,12 @@ const AVAILABLE_SHARE: f64 = 0.5;
 /// The budget when the available memory cannot be read (non-Linux systems).
 const FALLBACK_CAP: usize = 4096 << 20;
 
-/// Bytes one frame takes once decoded: camera pixels as u8, numbers as f32.
-pub fn decoded_frame_bytes(ds: &LeRobotDataset) -> usize {
+/// Bytes one frame of the features `keep` accepts takes once decoded: camera pixels as u8,
+/// numbers as f32 (LeRobot's index columns are not kept in memory).
+pub fn decoded_frame_bytes(ds: &LeRobotDataset, keep: impl Fn(&str) -> bool) -> usize {
     ds.features()
         .iter()
+        .filter(|(k, _)| keep(k) && !INDEX_COLUMNS.contains(&k.as_str()))
         .map(|(_, f)| match f.dtype.as_str() {
             "image" | "video" => f.numel(),
             "bool" => f.numel(),
@@ -29,16 +32,21 @@ pub fn decoded_frame_bytes(ds: &LeRobotDataset) -> usize {
         .sum()
 }
 
-/// Bytes the episodes `keep` accepts (by position) take once decoded.
-pub fn decoded_bytes(ds: &LeRobotDataset, keep: impl Fn(usize) -> bool) -> usize {
+/// Bytes the episodes `episodes` accepts (by position) take once decoded, with the features
+/// `features` accepts.
+pub fn decoded_bytes(
+    ds: &LeRobotDataset,
+    episodes: impl Fn(usize) -> bool,
+    features: impl Fn(&str) -> bool,
+) -> usize {
     let frames: usize = ds
         .episodes()
         .iter()
         .enumerate()
-        .filter(|(i, _)| keep(*i))
+        .filter(|(i, _)| episodes(*i))
         .map(|(_, e)| e.length)
         .sum();
-    frames * decoded_frame_bytes(ds)
+    frames * decoded_frame_bytes(ds, features)
 }
 
 /// The cache budget for `decoded` bytes of data: all of it with headroom, but no more than

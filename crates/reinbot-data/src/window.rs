@@ -5,7 +5,7 @@
 //! Episodes are read from the dataset on demand and kept in an LRU cache bounded by a byte
 //! budget, so a dataset larger than memory is never loaded whole.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::sync::{Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
@@ -139,6 +139,8 @@ pub struct WindowLoader {
     budget_bytes: usize,
     cache: Mutex<Cache>,
     index: Vec<(usize, usize)>,
+    /// Features never read (e.g. cameras the network does not use).
+    skipped: BTreeSet<String>,
 }
 
 #[derive(Default)]
@@ -170,7 +172,15 @@ impl WindowLoader {
             budget_bytes,
             cache: Mutex::new(Cache::default()),
             index,
+            skipped: BTreeSet::new(),
         }
+    }
+
+    /// The same loader, reading episodes without these features: they are neither read from
+    /// disk nor decoded nor cached.
+    pub fn skipping(mut self, features: impl IntoIterator<Item = String>) -> Self {
+        self.skipped.extend(features);
+        self
     }
 
     pub fn dataset(&self) -> &LeRobotDataset {
@@ -208,7 +218,10 @@ impl WindowLoader {
                 return Ok(ep);
             }
         }
-        let ep = Arc::new(self.dataset.read_episode(e)?);
+        let ep = Arc::new(
+            self.dataset
+                .read_episode_features(e, &|k| !self.skipped.contains(k))?,
+        );
         let size = episode_bytes(&ep);
         let mut c = self.cache.lock().expect("cache lock");
         c.reads += 1;

@@ -190,7 +190,7 @@ fn the_auto_cache_budget_holds_the_whole_dataset_so_a_second_pass_reads_nothing(
     let root = tmp.path().join("ds");
     collect(&tiny(), &root, 3, false, &|_, _| {}).unwrap();
     let ds = LeRobotDataset::open(&root).unwrap();
-    let estimate = decoded_bytes(&ds, |_| true);
+    let estimate = decoded_bytes(&ds, |_| true, |_| true);
     let budget = auto_budget(estimate, Some(usize::MAX / 4));
     let loader = WindowLoader::new(ds, WindowSpec::default(), budget, |_| true);
     for pass in 0..2 {
@@ -210,9 +210,31 @@ fn the_auto_cache_budget_holds_the_whole_dataset_so_a_second_pass_reads_nothing(
         "estimated {estimate} bytes, the cache holds {held}"
     );
     // Only the kept episodes count.
-    let first_only = decoded_bytes(loader.dataset(), |i| i == 0);
+    let first_only = decoded_bytes(loader.dataset(), |i| i == 0, |_| true);
     let len0 = loader.dataset().episodes()[0].length;
     assert_eq!(first_only, estimate / loader.len() * len0);
+
+    // Skipping a camera reads the episode without it, and the estimate drops by its pixels.
+    let ds = LeRobotDataset::open(&root).unwrap();
+    let blind = |k: &str| k != STATIC_CAMERA && k != GRIPPER_CAMERA;
+    let without = decoded_bytes(&ds, |_| true, blind);
+    let skip = WindowLoader::new(ds, WindowSpec::default(), budget, |_| true)
+        .skipping([STATIC_CAMERA.to_string(), GRIPPER_CAMERA.to_string()]);
+    let w = skip.window(skip.len() - 1).unwrap();
+    let full = skip.dataset().read_episode(w.episode_index).unwrap();
+    assert!(!full.images.is_empty());
+    assert!(w.episode.images.is_empty(), "{:?}", w.episode.images.keys());
+    assert_eq!(
+        w.episode.columns, full.columns,
+        "the other features are read as before"
+    );
+    assert_eq!(w.episode.meta, full.meta);
+    let held = skip.cached_bytes();
+    let estimated = without / skip.len() * full.len();
+    assert!(
+        held.abs_diff(estimated) < 512,
+        "one blind episode: {held} bytes held, {estimated} estimated"
+    );
 }
 
 #[test]

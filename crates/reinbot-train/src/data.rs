@@ -78,6 +78,24 @@ pub struct TrainData {
     derived: Mutex<Derived>,
 }
 
+/// The dataset's cameras the network does not read: never decoded. A blind network on a
+/// two-camera dataset otherwise spends most of its first epoch decoding frames it drops.
+fn unread_cameras(ds: &LeRobotDataset, model: &ModelConfig) -> Vec<String> {
+    let unread: Vec<String> = ds
+        .features()
+        .iter()
+        .filter(|(k, f)| f.is_visual() && !model.cameras.iter().any(|c| &c.key == k))
+        .map(|(k, _)| k.clone())
+        .collect();
+    if !unread.is_empty() {
+        tracing::info!(
+            "not decoding the cameras the network does not read: {}",
+            unread.join(", ")
+        );
+    }
+    unread
+}
+
 /// The decoded-episode cache's size in bytes: the configured `cache_mb`, or enough for the
 /// episodes that go in (up to half the available memory). Logged, with a warning when the
 /// data will not fit, because a cache that thrashes slows training many times over.
@@ -85,8 +103,9 @@ fn episode_cache_budget(
     ds: &LeRobotDataset,
     cfg: &TrainConfig,
     keep: impl Fn(usize) -> bool,
+    unread: &[String],
 ) -> usize {
-    let decoded = decoded_bytes(ds, keep);
+    let decoded = decoded_bytes(ds, keep, |k| !unread.iter().any(|u| u == k));
     let available = available_memory();
     let budget = match cfg.data.cache_mb {
         Some(mb) => mb << 20,
@@ -152,8 +171,9 @@ impl TrainData {
             chunk: model.embodiment.chunk,
             future: model.image_decoder.as_ref().map_or(1, |d| d.future),
         };
-        let budget = episode_cache_budget(&ds, cfg, |i| keep[i]);
-        let loader = WindowLoader::new(ds, spec, budget, |i| keep[i]);
+        let unread = unread_cameras(&ds, model);
+        let budget = episode_cache_budget(&ds, cfg, |i| keep[i], &unread);
+        let loader = WindowLoader::new(ds, spec, budget, |i| keep[i]).skipping(unread);
         let (mut train, mut val) = (Vec::new(), Vec::new());
         for w in 0..loader.len() {
             let (e, _) = loader.position(w);

@@ -468,7 +468,7 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                     use reinbot_data::cache_budget::{
                         auto_budget, available_memory, decoded_bytes,
                     };
-                    auto_budget(decoded_bytes(&ds, |_| true), available_memory())
+                    auto_budget(decoded_bytes(&ds, |_| true, |_| true), available_memory())
                 },
                 |mb| mb << 20,
             );

@@ -440,6 +440,16 @@ impl LeRobotDataset {
 
     /// Reads episode `i` (by position) with every feature.
     pub fn read_episode(&self, i: usize) -> Result<Episode, DataError> {
+        self.read_episode_features(i, &|_| true)
+    }
+
+    /// Reads episode `i` (by position) with the features `keep` accepts: the others are neither
+    /// read from the parquet nor decoded (a network without cameras need not decode them).
+    pub fn read_episode_features(
+        &self,
+        i: usize,
+        keep: &dyn Fn(&str) -> bool,
+    ) -> Result<Episode, DataError> {
         let entry = self
             .episodes
             .get(i)
@@ -462,11 +472,18 @@ impl LeRobotDataset {
                 found: format!("{rows} rows"),
             });
         }
-        let batches = self.read_rows(&path, offset, rows)?;
+        let wanted: Vec<&str> = self
+            .features
+            .iter()
+            .map(|(k, f)| (k.as_str(), f))
+            .filter(|(k, f)| f.dtype != "video" && !INDEX_COLUMNS.contains(k) && keep(k))
+            .map(|(k, _)| k)
+            .collect();
+        let batches = self.read_rows(&path, offset, rows, &wanted)?;
         let instruction = entry.tasks.first().cloned().unwrap_or_default();
         let mut ep = Episode::new(instruction, self.episode_meta(i));
         for (key, feature) in &self.features {
-            if INDEX_COLUMNS.contains(&key.as_str()) {
+            if INDEX_COLUMNS.contains(&key.as_str()) || !keep(key) {
                 continue;
             }
             if feature.dtype == "video" {
@@ -569,16 +586,28 @@ impl LeRobotDataset {
             })
     }
 
+    /// Rows `offset..offset + rows` of a data file, the columns named in `columns` only.
     fn read_rows(
         &self,
         path: &Path,
         offset: usize,
         rows: usize,
+        columns: &[&str],
     ) -> Result<Vec<RecordBatch>, DataError> {
         let file = File::open(path).map_err(io_error(path))?;
         guarded(path, || {
             let builder = ParquetRecordBatchReaderBuilder::try_new(file)
                 .map_err(|e| DataError::parquet(path, e))?;
+            let idx: Vec<usize> = builder
+                .schema()
+                .fields()
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| columns.contains(&f.name().as_str()))
+                .map(|(i, _)| i)
+                .collect();
+            let mask = ProjectionMask::roots(builder.parquet_schema(), idx);
+            let builder = builder.with_projection(mask);
             let total = builder.metadata().file_metadata().num_rows().max(0) as usize;
             let mut selectors = vec![RowSelector::skip(offset), RowSelector::select(rows)];
             if offset + rows < total {
