@@ -472,6 +472,8 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                 },
                 |mb| mb << 20,
             );
+            // Budget and cache both in MiB, as `--budget-mb` counts.
+            const MIB: f64 = (1u64 << 20) as f64;
             let loader = WindowLoader::new(ds, spec, budget, |_| true);
             anyhow::ensure!(!loader.is_empty(), "{} has no frames", dir.display());
             let n = windows.min(loader.len());
@@ -491,7 +493,7 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
             let report = serde_json::json!({
                 "windows": n, "history": history, "chunk": chunk,
                 "windows_per_s_cold": cold, "windows_per_s_warm": warm,
-                "episode_reads": loader.disk_reads(), "cached_mb": loader.cached_bytes() as f64 / 1e6,
+                "episode_reads": loader.disk_reads(), "cached_mb": loader.cached_bytes() as f64 / MIB,
                 "budget_mb": budget >> 20,
             });
             if json {
@@ -500,7 +502,7 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                 println!(
                     "{n} windows (history {history}, chunk {chunk}): {cold:.0} windows/s cold, {warm:.0} windows/s warm; {} episode reads, {:.1} MB cached of a {} MB budget",
                     loader.disk_reads(),
-                    loader.cached_bytes() as f64 / 1e6,
+                    loader.cached_bytes() as f64 / MIB,
                     budget >> 20
                 );
             }

@@ -52,6 +52,26 @@ fn collect_then_info_reports_episodes_frames_and_tasks() {
             .status
             .success()
     );
+    // `dataset bench` sizes its cache as training does: the whole dataset fits, so the warm
+    // pass reads nothing more; a budget below one episode re-reads on the warm pass too.
+    let bench = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["dataset", "bench", out.to_str().unwrap(), "--json"];
+        args.extend(extra);
+        let o = reinbot(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let auto = bench(&[]);
+    assert_eq!(auto["episode_reads"], c["episodes"], "{auto}");
+    assert!(
+        auto["cached_mb"].as_f64().unwrap() <= auto["budget_mb"].as_f64().unwrap(),
+        "{auto}"
+    );
+    let starved = bench(&["--budget-mb", "0"]);
+    assert!(
+        starved["episode_reads"].as_u64().unwrap() > c["episodes"].as_u64().unwrap(),
+        "{starved}"
+    );
 }
 
 #[test]
