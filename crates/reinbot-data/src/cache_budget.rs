@@ -24,8 +24,7 @@ pub fn decoded_frame_bytes(ds: &LeRobotDataset, keep: impl Fn(&str) -> bool) -> 
         .iter()
         .filter(|(k, _)| keep(k) && !INDEX_COLUMNS.contains(&k.as_str()))
         .map(|(_, f)| match f.dtype.as_str() {
-            "image" | "video" => f.numel(),
-            "bool" => f.numel(),
+            "image" | "video" | "bool" => f.numel(),
             "int64" => 8 * f.numel(),
             _ => 4 * f.numel(),
         })

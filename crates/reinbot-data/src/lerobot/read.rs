@@ -80,18 +80,30 @@ fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T, DataError>) -> Resul
     })
 }
 
+/// The projection that reads the top-level columns named in `columns` (absent names are
+/// skipped; reading them later reports the missing column).
+fn columns_mask(
+    builder: &ParquetRecordBatchReaderBuilder<File>,
+    columns: &[&str],
+) -> ProjectionMask {
+    let idx: Vec<usize> = builder
+        .schema()
+        .fields()
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| columns.contains(&f.name().as_str()))
+        .map(|(i, _)| i)
+        .collect();
+    ProjectionMask::roots(builder.parquet_schema(), idx)
+}
+
 fn read_parquet(path: &Path, projection: Option<&[&str]>) -> Result<Vec<RecordBatch>, DataError> {
     let file = File::open(path).map_err(crate::open_error(path))?;
     guarded(path, || {
         let mut builder = ParquetRecordBatchReaderBuilder::try_new(file)
             .map_err(|e| DataError::parquet(path, e))?;
         if let Some(cols) = projection {
-            let schema = builder.parquet_schema();
-            let idx: Vec<usize> = cols
-                .iter()
-                .filter_map(|c| builder.schema().fields().iter().position(|f| f.name() == c))
-                .collect();
-            let mask = ProjectionMask::roots(schema, idx);
+            let mask = columns_mask(&builder, cols);
             builder = builder.with_projection(mask);
         }
         let reader = builder.build().map_err(|e| DataError::parquet(path, e))?;
@@ -598,15 +610,7 @@ impl LeRobotDataset {
         guarded(path, || {
             let builder = ParquetRecordBatchReaderBuilder::try_new(file)
                 .map_err(|e| DataError::parquet(path, e))?;
-            let idx: Vec<usize> = builder
-                .schema()
-                .fields()
-                .iter()
-                .enumerate()
-                .filter(|(_, f)| columns.contains(&f.name().as_str()))
-                .map(|(i, _)| i)
-                .collect();
-            let mask = ProjectionMask::roots(builder.parquet_schema(), idx);
+            let mask = columns_mask(&builder, columns);
             let builder = builder.with_projection(mask);
             let total = builder.metadata().file_metadata().num_rows().max(0) as usize;
             let mut selectors = vec![RowSelector::skip(offset), RowSelector::select(rows)];
