@@ -19,6 +19,13 @@ tagged or not. --baseline ROW compares every row with that one (its untagged row
 
     python3 bench/pool_seeds.py runs/table1-long-5to7 runs/table1-long-8to9 \
         runs/table1-untimed=untimed --baseline "ReinboT (dense, full)"
+
+--eval NAME pools, instead of the study's own chains, the evaluation each row's folder holds
+under NAME (`reinbot eval --checkpoint ROW/finetune --out ROW/NAME`, say in another scene); the
+row's name and training seed come from the study's results.json beside it, and rows without
+NAME are left out:
+
+    python3 bench/pool_seeds.py runs/calvin-art-d-long --eval eval-A
 """
 
 import argparse
@@ -75,14 +82,37 @@ def same_run(a, b):
     return all(a.get(k) == b.get(k) for k in keys)
 
 
-def read_rows(folders):
+def evaluation(row_result, path):
+    """A `reinbot eval` output (one or more evaluation seeds) as a row's result: the chains of
+    every evaluation seed, under the row's name and training seed."""
+    runs = json.loads(path.read_text())["results"]
+    chains = sum(r["chains"] for r in runs)
+    # chain_sr of the pooled chains: each run's shares weighted by its chains.
+    chain_sr = [sum(r["chain_sr"][k] * r["chains"] for r in runs) / chains for k in range(5)]
+    return {
+        "policy": row_result["policy"],
+        "seed": row_result["seed"],
+        "chains": chains,
+        "chain_sr": chain_sr,
+        "avg_seq_len": sum(chain_sr),
+        "scenes": sorted({r["scene"] for r in runs}),
+    }
+
+
+def read_rows(folders, eval_name=None):
     """Row name -> its results, one per seed, in the order the folders are given; and every
-    result read, duplicates included, as policy -> seed -> results."""
+    result read, duplicates included, as policy -> seed -> results. With eval_name, each row's
+    evaluation in that subfolder stands for its result."""
     rows, by_policy = {}, {}
     for folder in folders:
         path_part, _, tag = folder.partition("=")
         for path in sorted(Path(path_part).glob("seed-*/*/results.json")):
             result = json.loads(path.read_text())
+            if eval_name:
+                extra = path.parent / eval_name / "results.json"
+                if not extra.exists():
+                    continue
+                result = evaluation(result, extra)
             by_policy.setdefault(result["policy"], {}).setdefault(result["seed"], []).append(result)
             if any(same_run(r, result) for found in rows.values() for r in found):
                 continue
@@ -91,7 +121,8 @@ def read_rows(folders):
                 raise SystemExit(f"{name}: seed {result['seed']} appears twice")
             rows.setdefault(name, []).append(result)
     if not rows:
-        raise SystemExit(f"no seed-*/*/results.json under {', '.join(folders)}")
+        what = f"seed-*/*/{eval_name}/results.json" if eval_name else "seed-*/*/results.json"
+        raise SystemExit(f"no {what} under {', '.join(folders)}")
     return rows, by_policy
 
 
@@ -111,8 +142,11 @@ def is_baseline(results, base):
     return all(any(same_run(r, b) for b in base) for r in results)
 
 
-def main(folders, baseline):
-    rows, by_policy = read_rows(folders)
+def main(folders, baseline, eval_name):
+    rows, by_policy = read_rows(folders, eval_name)
+    if eval_name:
+        scenes = sorted({s for found in rows.values() for r in found for s in r["scenes"]})
+        print(f"{eval_name}: scene {', '.join(scenes)}\n")
     base = baseline_runs(rows, by_policy, baseline)
     rng = random.Random(0)
     print(f"| row | seeds | chains | avg len (95% CI) | per seed | Δ vs {baseline} (95% CI over seeds) |")
@@ -140,5 +174,8 @@ if __name__ == "__main__":
     )
     parser.add_argument("folders", nargs="+", help="study folders (FOLDER or FOLDER=TAG)")
     parser.add_argument("--baseline", default=BASELINE, help="the row every other is compared with")
+    parser.add_argument(
+        "--eval", dest="eval_name", help="pool each row's evaluation in this subfolder instead"
+    )
     args = parser.parse_args()
-    main(args.folders, args.baseline)
+    main(args.folders, args.baseline, args.eval_name)
