@@ -88,7 +88,8 @@ def evaluation(row_result, path):
     runs = json.loads(path.read_text())["results"]
     chains = sum(r["chains"] for r in runs)
     # chain_sr of the pooled chains: each run's shares weighted by its chains.
-    chain_sr = [sum(r["chain_sr"][k] * r["chains"] for r in runs) / chains for k in range(5)]
+    length = len(runs[0]["chain_sr"])
+    chain_sr = [sum(r["chain_sr"][k] * r["chains"] for r in runs) / chains for k in range(length)]
     return {
         "policy": row_result["policy"],
         "seed": row_result["seed"],

@@ -490,20 +490,21 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
             };
             let cold = pass(&loader)?;
             let warm = pass(&loader)?;
+            let (reads, cached_mib, budget_mib) = (
+                loader.disk_reads(),
+                loader.cached_bytes() as f64 / MIB,
+                budget >> 20,
+            );
             let report = serde_json::json!({
                 "windows": n, "history": history, "chunk": chunk,
                 "windows_per_s_cold": cold, "windows_per_s_warm": warm,
-                "episode_reads": loader.disk_reads(), "cached_mb": loader.cached_bytes() as f64 / MIB,
-                "budget_mb": budget >> 20,
+                "episode_reads": reads, "cached_mb": cached_mib, "budget_mb": budget_mib,
             });
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
                 println!(
-                    "{n} windows (history {history}, chunk {chunk}): {cold:.0} windows/s cold, {warm:.0} windows/s warm; {} episode reads, {:.1} MB cached of a {} MB budget",
-                    loader.disk_reads(),
-                    loader.cached_bytes() as f64 / MIB,
-                    budget >> 20
+                    "{n} windows (history {history}, chunk {chunk}): {cold:.0} windows/s cold, {warm:.0} windows/s warm; {reads} episode reads, {cached_mib:.1} MB cached of a {budget_mib} MB budget"
                 );
             }
         }
