@@ -14,7 +14,9 @@ fn config() -> StudyConfig {
     StudyConfig {
         recipe: "two_mode".into(),
         preset: Preset::Tiny,
-        pretrain_steps: 1500,
+        // At 1,500 steps value conditioning opened the drawer in every episode on 8 of 9 seeds
+        // and in 70% on seed 1; at 3,000 on all nine (`reinbot bench two-mode --steps`).
+        pretrain_steps: 3000,
         finetune_steps: 0,
         batch: 16,
         chains: 40,
@@ -77,8 +79,7 @@ fn value_conditioning_picks_the_succeeding_mode_where_imitation_cannot() {
     assert!(outcome.markdown.contains("Δ vs GR-1 (all data)"));
     // The paper's `hidden` conditioning is reported, not asserted: its decoder reads a function
     // of the observation only, so which motion it settles on moves from seed to seed as GR-1's
-    // does (`reinbot bench two-mode`: 0.38 / 0.17 / 0.45 on seeds 0-2, 0.60 / 1.00 / 1.00 on
-    // seeds 3-5).
+    // does (here: 0.20 / 0.17 / 0.75 on seeds 0-2 against GR-1's 0.20 / 0.70 / 0.45).
     eprintln!(
         "success over 3 × 40 episodes: GR-1 {gr1:.3} {gr1_seeds:?}, hidden {hidden:.3}, \
          value {value:.3} {value_seeds:?}"

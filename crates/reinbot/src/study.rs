@@ -191,8 +191,9 @@ pub struct TwoModeArgs {
     /// Seeds: each collects its own episodes, trains every row and evaluates it.
     #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
     pub seeds: Vec<u64>,
-    /// Training steps on all (annotated) data.
-    #[arg(long, default_value_t = 1500)]
+    /// Training steps on all (annotated) data (at 1,500, value conditioning still ran the
+    /// failing motion in 30% of one seed's episodes out of nine).
+    #[arg(long, default_value_t = 3000)]
     pub steps: usize,
     #[arg(long, default_value_t = 16)]
     pub batch: usize,
