@@ -180,3 +180,142 @@ pub fn upscale(image: &Image, factor: u32) -> Image {
     }
     out
 }
+
+/// `image` fitted to `[height, width]`: its aspect kept by a centre crop or by black padding
+/// (`fit`), then resampled by area averaging (each output pixel the mean of the source area
+/// it covers, as OpenCV's `INTER_AREA` when shrinking; bilinear-like when growing). An image
+/// of the target size is returned as it is.
+pub fn fit_to(image: &Image, [height, width]: [usize; 2], fit: crate::CameraFit) -> Image {
+    let (w, h) = (image.width as usize, image.height as usize);
+    if (h, w) == (height, width) || w == 0 || h == 0 || width == 0 || height == 0 {
+        return image.clone();
+    }
+    // The source window (x0, y0, cw, ch) with the target's aspect, possibly outside the image.
+    let (cw, ch) = match fit {
+        crate::CameraFit::Crop => {
+            if w * height > h * width {
+                (h as f64 * width as f64 / height as f64, h as f64)
+            } else {
+                (w as f64, w as f64 * height as f64 / width as f64)
+            }
+        }
+        crate::CameraFit::Pad => {
+            if w * height > h * width {
+                (w as f64, w as f64 * height as f64 / width as f64)
+            } else {
+                (h as f64 * width as f64 / height as f64, h as f64)
+            }
+        }
+    };
+    let (x0, y0) = ((w as f64 - cw) / 2.0, (h as f64 - ch) / 2.0);
+    let xs = spans(x0, cw, width, w);
+    let ys = spans(y0, ch, height, h);
+    let mut out = Image::new(width as u32, height as u32);
+    for (oy, yspan) in ys.iter().enumerate() {
+        for (ox, xspan) in xs.iter().enumerate() {
+            let mut acc = [0f64; 3];
+            let mut total = 0f64;
+            for &(sy, wy) in yspan {
+                for &(sx, wx) in xspan {
+                    let wgt = wy * wx;
+                    total += wgt;
+                    if let (Some(sx), Some(sy)) = (sx, sy) {
+                        let i = (sy * w + sx) * 3;
+                        for c in 0..3 {
+                            acc[c] += wgt * image.data[i + c] as f64;
+                        }
+                    }
+                }
+            }
+            let o = (oy * width + ox) * 3;
+            for c in 0..3 {
+                out.data[o + c] = (acc[c] / total.max(1e-12)).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    out
+}
+
+/// Per output pixel along one axis, the source pixels it covers and their weights; `None`
+/// for a pixel outside the image (padding, black). A footprint under one pixel wide (an
+/// enlargement) is widened to one pixel centred on it, which interpolates linearly.
+fn spans(start: f64, len: f64, out: usize, src: usize) -> Vec<Vec<(Option<usize>, f64)>> {
+    let step = len / out as f64;
+    (0..out)
+        .map(|o| {
+            let centre = start + (o as f64 + 0.5) * step;
+            let half = step.max(1.0) / 2.0;
+            let (a, b) = (centre - half, centre + half);
+            let mut v = Vec::new();
+            let mut p = a.floor();
+            while p < b {
+                let overlap = (b.min(p + 1.0) - a.max(p)).max(0.0);
+                if overlap > 0.0 {
+                    let inside = p >= 0.0 && (p as usize) < src;
+                    // Enlarging, edge pixels repeat rather than fade into black; padding
+                    // (shrinking or not) stays black.
+                    let idx = if inside {
+                        Some(p as usize)
+                    } else if step < 1.0 && p >= -1.0 && p <= src as f64 {
+                        Some((p.max(0.0) as usize).min(src - 1))
+                    } else {
+                        None
+                    };
+                    v.push((idx, overlap));
+                }
+                p += 1.0;
+            }
+            v
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod fit_tests {
+    use super::*;
+    use crate::CameraFit;
+
+    fn gradient(w: u32, h: u32) -> Image {
+        let mut img = Image::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let i = ((y * w + x) * 3) as usize;
+                img.data[i] = (x * 255 / (w - 1)) as u8;
+                img.data[i + 1] = (y * 255 / (h - 1)) as u8;
+                img.data[i + 2] = 100;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn area_shrink_averages_blocks() {
+        // 4×4 of 2×2 blocks with known means → 2×2.
+        let mut img = Image::new(4, 4);
+        for (i, px) in img.data.chunks_mut(3).enumerate() {
+            let (x, y) = (i % 4, i / 4);
+            let v = ((x + y) % 2) as u8 * 200;
+            px.copy_from_slice(&[v, v, v]);
+        }
+        let out = fit_to(&img, [2, 2], CameraFit::Crop);
+        assert!(out.data.iter().all(|&v| v == 100), "{:?}", out.data);
+    }
+
+    #[test]
+    fn crop_keeps_the_centre_and_pad_adds_black_bars() {
+        let img = gradient(8, 4);
+        let crop = fit_to(&img, [4, 4], CameraFit::Crop);
+        // The centre four columns of a horizontal ramp: x = 2..6 of 0..7.
+        assert_eq!(crop.pixel(0, 0)[0], img.pixel(2, 0)[0]);
+        assert_eq!(crop.pixel(3, 3)[0], img.pixel(5, 3)[0]);
+        let pad = fit_to(&img, [4, 4], CameraFit::Pad);
+        assert_eq!(pad.pixel(0, 0), [0, 0, 0]);
+        assert_eq!(pad.pixel(3, 3), [0, 0, 0]);
+        assert_ne!(pad.pixel(1, 1), [0, 0, 0]);
+        // Growing keeps the range of a ramp and its ends.
+        let big = fit_to(&gradient(4, 4), [8, 8], CameraFit::Crop);
+        assert_eq!(big.pixel(0, 0)[0], 0);
+        assert_eq!(big.pixel(7, 7)[0], 255);
+        assert_eq!((big.width, big.height), (8, 8));
+    }
+}

@@ -4,25 +4,28 @@
 //! - [`vocab`]: the closed sets of choices (reward modes and components, chunk execution,
 //!   variants, stages, suites, data sources, camera roles, presets), each defined once.
 //! - [`columns`]: dataset column names.
+//! - [`embodiment`]: a robot's state, action, gripper and camera conventions.
 //! - [`image`]: RGB images, PNG bytes, PNG and GIF files.
 //! - [`plot`]: the figure canvas.
 //! - [`processor`]: raw robot values ↔ the network's normalised inputs and outputs.
 //! - [`shard`]: one part of a job that is parallel by episode (`--shard I/N`).
 
 pub mod columns;
+pub mod embodiment;
 pub mod image;
 pub mod plot;
 pub mod processor;
 pub mod shard;
 pub mod vocab;
 
+pub use embodiment::{CameraInput, Embodiment, EmbodimentError, Gripper};
 pub use image::Image;
 pub use processor::Processor;
 pub use shard::Shard;
 pub use vocab::{
-    AdvantageSignal, CameraRole, ChunkExecution, FailureMode, PerComponent, Preset,
-    RewardComponent, RewardMode, RewardPreset, RtgConditioning, RtgScale, RwrWeighting, SceneName,
-    Source, Stage, SubgoalSource, Suite, UnknownName, Variant, VideoCodec,
+    AdvantageSignal, CameraFit, CameraRole, ChunkExecution, FailureMode, GripperKind, PerComponent,
+    Preset, RewardComponent, RewardMode, RewardPreset, RtgConditioning, RtgScale, RwrWeighting,
+    SceneName, Source, Stage, SubgoalSource, Suite, UnknownName, Variant, VideoCodec,
 };
 
 /// Errors from writing images.

@@ -396,6 +396,28 @@ impl CameraRole {
 }
 
 vocabulary! {
+    /// How a gripper is commanded and sensed.
+    "gripper kind", pub enum GripperKind {
+        Binary = "binary": "two values, open and closed (e.g. CALVIN's +1 / -1)",
+        Continuous = "continuous": "any value between closed and open (a width, a position, 0..1)",
+    }
+}
+
+vocabulary! {
+    /// How a camera whose aspect differs from the network's input keeps its aspect.
+    "camera fit", pub enum CameraFit {
+        Crop = "crop": "crop the centre to the input's aspect, then resize",
+        Pad = "pad": "pad the short side with black to the input's aspect, then resize",
+    }
+}
+
+impl Default for CameraFit {
+    fn default() -> Self {
+        CameraFit::Crop
+    }
+}
+
+vocabulary! {
     /// What the advantage of an advantage-weighted action loss measures (**ours**).
     "advantage signal", pub enum AdvantageSignal {
         Return = "return": "the return-to-go against the RTG head's prediction, standardised per batch",

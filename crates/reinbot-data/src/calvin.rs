@@ -269,6 +269,8 @@ pub fn import(
             fps: opts.fps,
             robot_type: "franka_calvin".into(),
             overwrite: opts.overwrite,
+            feature_names: calvin_names(),
+            embodiment: Some(calvin_embodiment()),
             ..Default::default()
         },
     )?;
@@ -302,4 +304,46 @@ pub fn import(
         annotated: annotations.len(),
         play: segments.len(),
     })
+}
+
+/// What CALVIN's `robot_obs` and `rel_actions` values are.
+fn calvin_names() -> std::collections::BTreeMap<String, serde_json::Value> {
+    let state = [
+        "tcp_x",
+        "tcp_y",
+        "tcp_z",
+        "tcp_roll",
+        "tcp_pitch",
+        "tcp_yaw",
+        "gripper_width",
+        "joint_0",
+        "joint_1",
+        "joint_2",
+        "joint_3",
+        "joint_4",
+        "joint_5",
+        "joint_6",
+        "gripper_action",
+    ];
+    let action = ["dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"];
+    [
+        (STATE.to_string(), serde_json::json!(state)),
+        (ACTION.to_string(), serde_json::json!(action)),
+    ]
+    .into()
+}
+
+/// CALVIN's Franka as GR-1 reads it: the arm is the tcp pose, the gripper state the last
+/// gripper command (±1, +1 open), sub-goals from the seven arm joints.
+pub fn calvin_embodiment() -> reinbot_core::Embodiment {
+    let mut e = reinbot_core::Embodiment::reinbot_sim(&[
+        reinbot_core::columns::STATIC_CAMERA,
+        reinbot_core::columns::GRIPPER_CAMERA,
+    ]);
+    e.state_dim = 15;
+    e.action_dim = 7;
+    e.gripper.state.index = 14;
+    e.gripper.action.index = 6;
+    e.subgoal_joints = [7, 14];
+    e
 }

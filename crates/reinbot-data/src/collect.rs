@@ -877,6 +877,7 @@ pub fn collect_shard(
             fps,
             overwrite,
             video,
+            embodiment: Some(sim_embodiment()),
             ..Default::default()
         },
     )?;
@@ -912,4 +913,12 @@ pub fn collect_shard(
         seconds,
         successes,
     })
+}
+
+/// The built-in simulator's embodiment with both of its cameras, as its datasets store it.
+pub fn sim_embodiment() -> reinbot_core::Embodiment {
+    reinbot_core::Embodiment::reinbot_sim(&[
+        reinbot_core::columns::STATIC_CAMERA,
+        reinbot_core::columns::GRIPPER_CAMERA,
+    ])
 }

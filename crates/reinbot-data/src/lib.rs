@@ -17,6 +17,7 @@ pub mod cache_budget;
 pub mod calvin;
 #[cfg(feature = "collect")]
 pub mod collect;
+pub mod embodiment;
 pub mod episode;
 pub mod lerobot;
 pub mod merge;

@@ -145,6 +145,7 @@ pub fn collect_rollouts(
             fps: sim.control_hz.round() as u32,
             overwrite,
             video: cfg.video.clone(),
+            embodiment: Some(reinbot_data::collect::sim_embodiment()),
             ..Default::default()
         },
     )?;

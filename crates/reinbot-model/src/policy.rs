@@ -55,10 +55,14 @@ pub struct NetworkPolicy {
     text: std::collections::HashMap<String, Vec<f32>>,
 }
 
-fn image_tensor(img: &Image, size: [usize; 2], device: &Device) -> Result<Tensor<3>, ModelError> {
+fn image_tensor(
+    img: &Image,
+    size: [usize; 2],
+    fit: reinbot_core::CameraFit,
+    device: &Device,
+) -> Result<Tensor<3>, ModelError> {
     let mut v = Vec::with_capacity(3 * size[0] * size[1]);
-    reinbot_core::processor::image_chw(img, size, (0, 0), &mut v)
-        .map_err(|e| ModelError::Input(e.to_string()))?;
+    reinbot_core::processor::image_chw(img, size, fit, (0, 0), &mut v);
     Ok(
         Tensor::<1>::from_data(TensorData::new(v, [3 * size[0] * size[1]]), device)
             .reshape([3, size[0], size[1]]),
@@ -143,9 +147,8 @@ impl NetworkPolicy {
             let need = self.processor.state_len_needed();
             if states[i].len() < need {
                 return Err(ModelError::Input(format!(
-                    "the state has {} values; the processor reads index {}",
-                    states[i].len(),
-                    need - 1
+                    "the state has {} values; the policy's embodiment has {need} (state_dim)",
+                    states[i].len()
                 )));
             }
             let scene_len = self.processor.scene_len();
@@ -164,7 +167,12 @@ impl NetworkPolicy {
                 let img = per.get(c).ok_or_else(|| {
                     ModelError::Input(format!("no image for camera `{}`", cam.key))
                 })?;
-                imgs.push(image_tensor(img, cam.size, &self.device)?);
+                imgs.push(image_tensor(
+                    img,
+                    cam.size,
+                    self.processor.camera_fit(c),
+                    &self.device,
+                )?);
             }
             let tokens = self.net.vision.encode(Tensor::stack(imgs, 0), c); // [b, latents + 1, h]
             let [_, n, h] = tokens.dims();
@@ -376,15 +384,14 @@ impl NetworkPolicy {
                 }
             }
         }
-        // Until a plan arrives: stand still with the gripper open.
-        let mut idle = vec![0.0f32; self.processor.action_dim];
-        idle[self.processor.action_gripper] = 1.0;
+        // Until a plan arrives: hold still with the gripper open.
+        let idle = self.processor.idle_action();
         let mut out = Vec::with_capacity(slots.len());
         for &s in slots {
             let slot = self.slots[s].as_mut().expect("slot");
             let action = match self.execution {
                 ChunkExecution::Ensemble => {
-                    let mut sum = vec![0.0f32; self.processor.action_dim];
+                    let mut sum = vec![0.0f32; self.processor.action_dim()];
                     let mut wsum = 0.0f32;
                     for (made, chunk) in &slot.chunks {
                         let age = slot.step - made;
@@ -397,8 +404,7 @@ impl NetworkPolicy {
                         }
                     }
                     let mut a: Vec<f32> = sum.into_iter().map(|x| x / wsum.max(1e-9)).collect();
-                    let g = self.processor.action_gripper;
-                    a[g] = if a[g] > 0.0 { 1.0 } else { -1.0 };
+                    self.processor.snap_gripper(&mut a);
                     a
                 }
                 _ => slot.queued.pop_front().unwrap_or_else(|| idle.clone()),

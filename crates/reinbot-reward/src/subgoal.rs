@@ -38,6 +38,9 @@ pub struct SubgoalConfig {
     /// **Ours**: a gripper change counts once the new state has held this many steps, so a
     /// noisy command that flickers is not a sub-goal each time (1: every change).
     pub gripper_debounce: usize,
+    /// A gripper value above this is one state (open or closed), below it the other: the
+    /// midpoint of the embodiment's closed and open values (0 for ±1 commands).
+    pub gripper_threshold: f32,
 }
 
 impl SubgoalConfig {
@@ -69,6 +72,7 @@ impl Default for SubgoalConfig {
             vel_window: 0,
             noise_sigmas: 0.0,
             gripper_debounce: 1,
+            gripper_threshold: 0.0,
         }
     }
 }
@@ -135,8 +139,8 @@ fn median(mut v: Vec<f32>) -> f32 {
 
 /// The gripper's open state with flickers shorter than `hold` steps removed: a change takes
 /// effect only when the new state holds for `hold` steps.
-pub fn debounced_open(gripper: &[f32], hold: usize) -> Vec<bool> {
-    let raw: Vec<bool> = gripper.iter().map(|g| *g > 0.0).collect();
+pub fn debounced_open(gripper: &[f32], hold: usize, threshold: f32) -> Vec<bool> {
+    let raw: Vec<bool> = gripper.iter().map(|g| *g > threshold).collect();
     let hold = hold.max(1);
     let mut out = Vec::with_capacity(raw.len());
     let mut state = raw.first().copied().unwrap_or(true);
@@ -159,7 +163,7 @@ pub fn detect(joints: &[Vec<f32>], gripper: &[f32], fps: f32, cfg: &SubgoalConfi
     if n == 0 {
         return Vec::new();
     }
-    let open = debounced_open(gripper, cfg.gripper_debounce);
+    let open = debounced_open(gripper, cfg.gripper_debounce, cfg.gripper_threshold);
     // A clean trajectory keeps ARM's rule; a noisy one (its noise floor above `vel_eps`) is
     // judged on averaged velocities against thresholds raised by that floor.
     let noise = increment_noise(joints);
@@ -340,10 +344,10 @@ mod tests {
     fn a_one_step_gripper_flicker_is_debounced() {
         let g = [1.0, 1.0, -1.0, 1.0, 1.0, -1.0, -1.0, -1.0];
         assert_eq!(
-            debounced_open(&g, 2),
+            debounced_open(&g, 2, 0.0),
             [true, true, true, true, true, false, false, false]
         );
-        assert_eq!(debounced_open(&g, 1), g.map(|x| x > 0.0));
+        assert_eq!(debounced_open(&g, 1, 0.0), g.map(|x| x > 0.0));
     }
 
     #[test]

@@ -56,16 +56,25 @@ impl Default for ServeConfig {
     }
 }
 
-/// openpi's usual names: the first camera is `observation/image`, a gripper camera
-/// `observation/wrist_image`.
+/// openpi's usual names where each camera's role is its own: the scene camera
+/// `observation/image`, a gripper or wrist camera `observation/wrist_image`; otherwise each
+/// camera under its dataset key with `/` for `.` (`observation/images/corner`).
 pub fn default_keys(model: &reinbot_model::ModelConfig) -> KeyMap {
+    let roles: Vec<CameraRole> = model
+        .cameras
+        .iter()
+        .map(|c| CameraRole::of_key(&c.key))
+        .collect();
+    let distinct = roles.iter().collect::<std::collections::HashSet<_>>().len() == roles.len();
     KeyMap {
         cameras: model
             .cameras
             .iter()
-            .map(|c| match CameraRole::of_key(&c.key) {
-                CameraRole::Gripper => "observation/wrist_image".into(),
-                CameraRole::Static => "observation/image".into(),
+            .zip(&roles)
+            .map(|(c, role)| match (distinct, role) {
+                (true, CameraRole::Gripper) => "observation/wrist_image".into(),
+                (true, CameraRole::Static) => "observation/image".into(),
+                (false, _) => c.key.replace('.', "/"),
             })
             .collect(),
         state: "observation/state".into(),
@@ -116,11 +125,25 @@ impl Server {
             )));
         }
         let m = net.config();
+        let g = processor.embodiment.gripper;
         let mut metadata = vec![
             ("policy".into(), "reinbot".into()),
             ("variant".into(), processor.variant.name().into()),
             ("preset".into(), m.preset.name().into()),
-            ("action_dim".into(), (processor.action_dim as u64).into()),
+            ("action_dim".into(), (processor.action_dim() as u64).into()),
+            (
+                "state_dim".into(),
+                (processor.embodiment.state_dim as u64).into(),
+            ),
+            (
+                "gripper".into(),
+                Value::Map(vec![
+                    ("action_index".into(), (g.action.index as u64).into()),
+                    ("action_open".into(), (g.action.open as f64).into()),
+                    ("action_closed".into(), (g.action.closed as f64).into()),
+                    ("kind".into(), g.action.kind.name().into()),
+                ]),
+            ),
             ("action_horizon".into(), (m.embodiment.chunk as u64).into()),
             ("history".into(), (m.backbone.history as u64).into()),
             (
@@ -307,7 +330,7 @@ fn respond(
         .observe(&[0], &[refs], &[&obs.state], &[&obs.scene])
         .map_err(|e| e.to_string())?;
     let chunk = policy.plan(&[0]).map_err(|e| e.to_string())?.remove(0);
-    let dim = shared.processor.action_dim;
+    let dim = shared.processor.action_dim();
     let flat: Vec<f32> = chunk
         .iter()
         .flat_map(|a| a[..dim].iter().copied())

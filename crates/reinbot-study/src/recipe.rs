@@ -140,7 +140,7 @@ fn train_weak_policy(
     cfg.seed = seed;
     cfg.optim.max_steps = Some(plan.train_steps);
     cfg.optim.batch = plan.batch;
-    cfg.adapt_to_dataset(&LeRobotDataset::open(demos)?);
+    cfg.fit_to_dataset(&LeRobotDataset::open(demos)?)?;
     if !plan.cameras.is_empty() {
         cfg.use_cameras(&plan.cameras)?;
     }

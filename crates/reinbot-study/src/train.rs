@@ -53,7 +53,7 @@ fn stage_config(
     t.val_every = (steps / 4).max(1);
     t.val_windows = 64;
     let ds = LeRobotDataset::open(data)?;
-    t.adapt_to_dataset(&ds);
+    t.fit_to_dataset(&ds)?;
     if !cfg.cameras.is_empty() {
         t.use_cameras(&cfg.cameras)?;
     }

@@ -46,7 +46,7 @@ pub fn bench_train(
         |frozen: bool, cache: bool, shards: usize, name: &str| -> Result<(f64, f64), TrainError> {
             let mut cfg =
                 TrainConfig::for_preset(preset, dataset, &scratch.join(format!("{preset}-{name}")));
-            cfg.adapt_to_dataset(&ds);
+            cfg.fit_to_dataset(&ds)?;
             if preset == reinbot_core::Preset::Paper {
                 // The benchmark has no CLIP text tower; the learned encoder stands in.
                 cfg.model.text.encoder = reinbot_model::config::TextEncoderKind::Learned;

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use reinbot_core::Embodiment;
 use reinbot_core::vocab::{
     CameraRole, PerComponent, Preset, RewardComponent, RewardMode, RtgScale, RwrWeighting, Source,
 };
@@ -73,12 +74,6 @@ pub struct DataConfig {
     /// `calvin` recipe (~2.7 GB decoded) ran 1.5× slower at 2 GB than at 4 GB.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cache_mb: Option<usize>,
-    /// Indices of `observation.state` that form the arm state (GR-1: tcp xyz + euler).
-    pub state_arm: Vec<usize>,
-    /// Index of `observation.state` whose sign is the gripper state (> 0 open).
-    pub state_gripper: usize,
-    /// Index of `action` that is the gripper command (> 0 open); the others are the arm.
-    pub action_gripper: usize,
     /// What the RTG targets are divided by (L_RTG is on the raw scale either way).
     #[serde(default)]
     pub rtg_scale: RtgScale,
@@ -102,6 +97,11 @@ pub struct TrainConfig {
     /// Checkpoint (a run directory or a model directory) to start from.
     pub init_from: Option<PathBuf>,
     pub variant: Variant,
+    /// The robot's conventions (state, action, gripper, cameras). Unset: the dataset's
+    /// `meta/embodiment.toml`, else inferred from the data and printed
+    /// ([`Self::fit_to_dataset`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub embodiment: Option<Embodiment>,
     /// Which return the RTG head learns (and RWR weights by).
     pub reward_mode: RewardMode,
     /// Reward components r1..r4 kept in the RTG (the "w/o r_i" ablations set one false).
@@ -139,6 +139,7 @@ impl TrainConfig {
             stage: Stage::Pretrain,
             init_from: None,
             variant: Variant::Reinbot,
+            embodiment: None,
             reward_mode: RewardMode::DenseFull,
             components: [true; RewardComponent::COUNT],
             rwr_gamma: 0.9,
@@ -150,9 +151,6 @@ impl TrainConfig {
                 shift_pad: pads,
                 feature_cache: model.vision.frozen,
                 cache_mb: None,
-                state_arm: (0..6).collect(),
-                state_gripper: 11,
-                action_gripper: 4,
                 rtg_scale: RtgScale::default(),
                 sources: Vec::new(),
                 successful_only: false,
@@ -179,22 +177,35 @@ impl TrainConfig {
         }
     }
 
-    /// Keeps only the cameras named in `keys` (model camera keys, e.g.
-    /// `observation.images.static`; `none` alone keeps none). A network without cameras has
-    /// no vision encoder and no image decoder: it acts from proprioception and language.
+    /// Keeps only the cameras named in `keys` (dataset keys, or their last part: `corner` for
+    /// `observation.images.corner`; `none` alone keeps none), in that order. Call it after
+    /// [`Self::fit_to_dataset`]. A network without cameras has no vision encoder and no image
+    /// decoder: it acts from proprioception and language.
     pub fn use_cameras(&mut self, keys: &[String]) -> Result<(), TrainError> {
         let none = keys.len() == 1 && keys[0] == "none";
         let known: Vec<String> = self.model.cameras.iter().map(|c| c.key.clone()).collect();
-        if !none && let Some(bad) = keys.iter().find(|k| !known.contains(k)) {
-            return Err(TrainError::Config {
-                path: "model.cameras".into(),
-                message: format!(
-                    "no camera `{bad}`; expected `none` or some of {}",
-                    known.join(", ")
-                ),
-            });
+        let mut chosen = Vec::new();
+        for k in keys.iter().filter(|_| !none) {
+            let full = known
+                .iter()
+                .find(|c| *c == k || c.rsplit('.').next() == Some(k.as_str()))
+                .ok_or_else(|| TrainError::Config {
+                    path: "embodiment.cameras".into(),
+                    message: format!(
+                        "no camera `{k}`; expected `none` or some of: {}",
+                        if known.is_empty() {
+                            "(the dataset has none)".into()
+                        } else {
+                            known.join(", ")
+                        }
+                    ),
+                })?;
+            chosen.push(full.clone());
         }
-        self.retain_cameras(|c| !none && keys.contains(&c.key));
+        self.retain_cameras(|c| chosen.contains(&c.key));
+        if let Some(e) = self.embodiment.as_mut() {
+            e.cameras.retain(|c| chosen.contains(&c.key));
+        }
         Ok(())
     }
 
@@ -239,53 +250,62 @@ impl TrainConfig {
         }
     }
 
-    /// Fits the preset to the dataset's features (a preset assumes the built-in simulator's):
-    /// camera sizes, cameras the dataset lacks dropped (a state-only dataset gets a network
-    /// without vision or image decoder), the action width, and the gripper's place in state
-    /// and action, read from the features' `names` (the entry containing "gripper"; LeRobot
-    /// datasets name their dimensions) or, when the simulator's indices do not fit, the last
-    /// dimension. The state's other dimensions are then the arm's.
-    pub fn adapt_to_dataset(&mut self, ds: &reinbot_data::lerobot::LeRobotDataset) {
-        let feature = |key: &str| ds.features().iter().find(|(k, _)| k == key).map(|(_, f)| f);
-        for cam in self.model.cameras.iter_mut() {
-            if let Some(f) = feature(&cam.key)
-                && f.shape.len() == 3
-            {
-                cam.size = [f.shape[0], f.shape[1]];
-            }
+    /// Fits the config to its dataset: the embodiment (the config's, else the dataset's
+    /// `meta/embodiment.toml`, else inferred: the returned notes say how), then the network's
+    /// cameras (the embodiment's, each at the size the config gives for it, else at the
+    /// preset's size for its role), state and action widths to it.
+    pub fn fit_to_dataset(
+        &mut self,
+        ds: &reinbot_data::lerobot::LeRobotDataset,
+    ) -> Result<reinbot_data::embodiment::Resolved, TrainError> {
+        let resolved = reinbot_data::embodiment::resolve(ds, self.embodiment.as_ref())?;
+        let e = &resolved.embodiment;
+        let preset_cams = PresetSpec::of(self.model.preset).model.cameras;
+        let old: Vec<(reinbot_model::config::CameraConfig, usize)> = self
+            .model
+            .cameras
+            .iter()
+            .cloned()
+            .zip(
+                self.data
+                    .shift_pad
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat(0)),
+            )
+            .collect();
+        let (cams, pads): (Vec<_>, Vec<_>) = e
+            .cameras
+            .iter()
+            .map(|c| {
+                let role = CameraRole::of_key(&c.key);
+                match old.iter().find(|(o, _)| o.key == c.key) {
+                    Some((o, pad)) => (o.clone(), *pad),
+                    None => {
+                        let size = preset_cams
+                            .iter()
+                            .find(|p| CameraRole::of_key(&p.key) == role)
+                            .or(preset_cams.first())
+                            .map_or([32, 32], |p| p.size);
+                        let cam = reinbot_model::config::CameraConfig {
+                            key: c.key.clone(),
+                            size,
+                        };
+                        (cam, role.shift_pad())
+                    }
+                }
+            })
+            .unzip();
+        self.model.cameras = cams;
+        self.data.shift_pad = pads;
+        if self.model.cameras.is_empty() {
+            self.model.image_decoder = None;
+            self.data.feature_cache = false;
         }
-        self.retain_cameras(|c| feature(&c.key).is_some());
-        let gripper_of = |f: &reinbot_data::lerobot::Feature, current: usize| -> Option<usize> {
-            let named = f.names.as_array().and_then(|names| {
-                names.iter().position(|n| {
-                    n.as_str()
-                        .is_some_and(|n| n.to_lowercase().contains("gripper"))
-                })
-            });
-            let n = f.numel();
-            named.or((current >= n && n >= 2).then(|| n - 1))
-        };
-        if let Some(f) = feature(reinbot_data::episode::STATE) {
-            let n = f.numel();
-            let fits = self.data.state_gripper < n && self.data.state_arm.iter().all(|&i| i < n);
-            let named = f.names.is_array();
-            if let Some(g) = gripper_of(f, self.data.state_gripper)
-                && (named || !fits)
-            {
-                self.data.state_gripper = g;
-                self.data.state_arm = (0..n).filter(|&i| i != g).collect();
-                self.model.embodiment.state_arm_dim = self.data.state_arm.len();
-            }
-        }
-        if let Some(f) = feature(reinbot_data::episode::ACTION)
-            && let Some(&n) = f.shape.first()
-            && n >= 2
-        {
-            self.model.embodiment.action_arm_dim = n - 1;
-            if let Some(g) = gripper_of(f, self.data.action_gripper) {
-                self.data.action_gripper = g;
-            }
-        }
+        self.model.embodiment.state_arm_dim = e.state_inputs().len();
+        self.model.embodiment.action_arm_dim = e.action_outputs().len();
+        self.embodiment = Some(e.clone());
+        Ok(resolved)
     }
 
     pub fn from_toml(path: &Path) -> Result<Self, TrainError> {

@@ -283,7 +283,7 @@ impl TrainData {
             state_arm.extend(if valid[i] {
                 arm
             } else {
-                vec![0.0; p.state_arm.len()]
+                vec![0.0; p.state_mean.len()]
             });
             gripper_open.push(if valid[i] { open } else { 0 });
         }
@@ -291,7 +291,7 @@ impl TrainData {
         let (actions, present) = w.chunks(ACTION).ok_or_else(|| {
             TrainError::Data(format!("episode {} has no `{ACTION}`", w.episode_index))
         })?;
-        let adim = p.action_dim;
+        let adim = p.action_dim();
         let mut arm = Vec::new();
         let mut gripper = Vec::new();
         for j in 0..t * k {
@@ -299,7 +299,7 @@ impl TrainData {
             arm.extend(if present[j] {
                 a
             } else {
-                vec![0.0; p.action_arm.len()]
+                vec![0.0; p.action_mean.len()]
             });
             gripper.push(if present[j] { g } else { 0.0 });
         }
@@ -307,6 +307,7 @@ impl TrainData {
         let mut images = Vec::new();
         let mut future = Vec::new();
         for (c, cam) in self.model.cameras.iter().enumerate() {
+            let fit = p.camera_fit(c);
             let frames = w.episode.images.get(&cam.key).ok_or_else(|| {
                 TrainError::Data(format!(
                     "episode {} has no images `{}`",
@@ -322,7 +323,10 @@ impl TrainData {
             let blank = vec![0.0f32; 3 * cam.size[0] * cam.size[1]];
             let put = |slot: Option<usize>, out: &mut Vec<f32>, shift| -> Result<(), TrainError> {
                 match slot {
-                    Some(i) => Ok(image_chw(&frames[i], cam.size, shift, out)?),
+                    Some(i) => {
+                        image_chw(&frames[i], cam.size, fit, shift, out);
+                        Ok(())
+                    }
                     None => {
                         out.extend_from_slice(&blank);
                         Ok(())

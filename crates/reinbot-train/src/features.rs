@@ -122,7 +122,13 @@ fn features_for(
                 .ok_or_else(|| {
                     TrainError::Data(format!("episode {e} frame {f} has no `{}`", cam.key))
                 })?;
-            reinbot_core::processor::image_chw(img, cam.size, (0, 0), &mut pixels)?;
+            reinbot_core::processor::image_chw(
+                img,
+                cam.size,
+                data.processor.camera_fit(c),
+                (0, 0),
+                &mut pixels,
+            );
         }
         let images =
             Tensor::<4>::from_data(TensorData::new(pixels, [chunk.len(), 3, h, w]), device);

@@ -36,8 +36,6 @@ pub enum TrainError {
     Dataset(#[from] reinbot_data::DataError),
     #[error(transparent)]
     Model(#[from] reinbot_model::ModelError),
-    #[error("data: {0}")]
-    Image(#[from] reinbot_core::processor::ImageSizeError),
     #[error("{0}")]
     Diverged(String),
 }

@@ -20,55 +20,44 @@ fn stat(v: &[f64], idx: &[usize], what: &str, key: &str) -> Result<Vec<f32>, Tra
         .collect()
 }
 
-/// The processor of a run: from the dataset's `meta/stats.json` and the run config.
+/// The processor of a run: from the dataset's `meta/stats.json`, the run's embodiment
+/// ([`TrainConfig::embodiment`], resolved by [`TrainConfig::fit_to_dataset`]) and config.
 pub fn processor_from_dataset(
     ds: &LeRobotDataset,
     cfg: &TrainConfig,
     model: &ModelConfig,
 ) -> Result<Processor, TrainError> {
     let missing = |key: &str| TrainError::Data(format!("meta/stats.json has no `{key}` entry"));
+    let embodiment = match &cfg.embodiment {
+        Some(e) => {
+            reinbot_data::embodiment::check_against(e, ds).map_err(|e| TrainError::Config {
+                path: format!("embodiment.{}", e.field),
+                message: format!("{}: {}", ds.root().display(), e.message),
+            })?;
+            e.clone()
+        }
+        None => reinbot_data::embodiment::resolve(ds, None)?.embodiment,
+    };
     let s = ds.stats(STATE).ok_or_else(|| missing(STATE))?;
     let a = ds.stats(ACTION).ok_or_else(|| missing(ACTION))?;
-    let action_dim = a.mean.len();
-    if cfg.data.action_gripper >= action_dim {
-        return Err(TrainError::Config {
-            path: "data.action_gripper".into(),
-            message: format!(
-                "index {} but actions have {action_dim} values",
-                cfg.data.action_gripper
-            ),
-        });
-    }
-    let action_arm: Vec<usize> = (0..action_dim)
-        .filter(|&i| i != cfg.data.action_gripper)
-        .collect();
-    if action_arm.len() != model.embodiment.action_arm_dim {
+    let (state_inputs, action_outputs) = (embodiment.state_inputs(), embodiment.action_outputs());
+    if action_outputs.len() != model.embodiment.action_arm_dim {
         return Err(TrainError::Config {
             path: "model.embodiment.action_arm_dim".into(),
             message: format!(
-                "{} but the dataset's actions have {} arm values",
+                "{} but the embodiment's actions have {} regressed values",
                 model.embodiment.action_arm_dim,
-                action_arm.len()
+                action_outputs.len()
             ),
         });
     }
-    if cfg.data.state_arm.len() != model.embodiment.state_arm_dim {
+    if state_inputs.len() != model.embodiment.state_arm_dim {
         return Err(TrainError::Config {
-            path: "data.state_arm".into(),
+            path: "model.embodiment.state_arm_dim".into(),
             message: format!(
-                "{} indices but model.embodiment.state_arm_dim is {}",
-                cfg.data.state_arm.len(),
-                model.embodiment.state_arm_dim
-            ),
-        });
-    }
-    if cfg.data.state_gripper >= s.mean.len() {
-        return Err(TrainError::Config {
-            path: "data.state_gripper".into(),
-            message: format!(
-                "index {} but the state has {} values",
-                cfg.data.state_gripper,
-                s.mean.len()
+                "{} but the embodiment's state has {} input values",
+                model.embodiment.state_arm_dim,
+                state_inputs.len()
             ),
         });
     }
@@ -112,15 +101,11 @@ pub fn processor_from_dataset(
     Ok(Processor {
         scene_mean,
         scene_std,
-        state_mean: stat(&s.mean, &cfg.data.state_arm, "mean", STATE)?,
-        state_std: floor(stat(&s.std, &cfg.data.state_arm, "std", STATE)?),
-        action_mean: stat(&a.mean, &action_arm, "mean", ACTION)?,
-        action_std: floor(stat(&a.std, &action_arm, "std", ACTION)?),
-        state_arm: cfg.data.state_arm.clone(),
-        state_gripper: cfg.data.state_gripper,
-        action_arm,
-        action_gripper: cfg.data.action_gripper,
-        action_dim,
+        state_mean: stat(&s.mean, &state_inputs, "mean", STATE)?,
+        state_std: floor(stat(&s.std, &state_inputs, "std", STATE)?),
+        action_mean: stat(&a.mean, &action_outputs, "mean", ACTION)?,
+        action_std: floor(stat(&a.std, &action_outputs, "std", ACTION)?),
+        embodiment,
         rtg_scale,
         reward_mode: cfg.reward_mode,
         components: cfg.components,

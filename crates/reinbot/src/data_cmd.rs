@@ -113,6 +113,17 @@ pub enum DatasetCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Features, names, codecs and columns of a LeRobot v3 dataset, and the embodiment reinbot
+    /// reads from it: stored in meta/embodiment.toml, or inferred with each guess and why.
+    Inspect {
+        dir: PathBuf,
+        /// Write the embodiment as TOML here (pass it to `train --embodiment`, or save it as
+        /// DIR/meta/embodiment.toml).
+        #[arg(long, value_name = "FILE")]
+        write: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Several datasets as one (e.g. recipe demos and `collect --policy` rollouts): episodes
     /// in order, with their instructions and metadata; indices, tasks and stats rebuilt.
     Merge {
@@ -407,6 +418,9 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                     ""
                 }
             );
+        }
+        DatasetCommand::Inspect { dir, write, json } => {
+            crate::inspect_cmd::run(&dir, write.as_ref(), json)?;
         }
         DatasetCommand::Info { dir, json } => {
             let ds = LeRobotDataset::open(&dir)?;

@@ -4,6 +4,7 @@ mod bench_cmd;
 mod bench_model_cmd;
 mod data_cmd;
 mod eval_cmd;
+mod inspect_cmd;
 mod model_cmd;
 mod python_peer;
 mod reward_cmd;

@@ -114,6 +114,30 @@ pub fn load_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
     }
 }
 
+/// The paper's reward config with the sub-goal joints and gripper of the dataset's
+/// embodiment (stored beside it, or inferred and printed).
+fn for_embodiment(dir: &Path) -> Result<RewardConfig> {
+    let ds = reinbot_data::lerobot::LeRobotDataset::open(dir)?;
+    let r = reinbot_data::embodiment::resolve(&ds, None).with_context(|| {
+        format!(
+            "{}: the reward pass needs the state values that mark sub-goals and the gripper: \
+             give a reward config (--config, `subgoals.joints` and `subgoals.gripper`) or an \
+             embodiment (meta/embodiment.toml)",
+            dir.display()
+        )
+    })?;
+    if r.origin != reinbot_data::embodiment::Origin::Stored {
+        eprint!("{}", r.report(dir));
+    }
+    let mut cfg = RewardConfig::default();
+    cfg.subgoals.joints = r.embodiment.subgoal_joints;
+    cfg.subgoals.gripper =
+        reinbot_reward::subgoal::GripperSignal::Action(r.embodiment.gripper.action.index);
+    let g = r.embodiment.gripper.action;
+    cfg.subgoals.gripper_threshold = (g.open + g.closed) / 2.0;
+    Ok(cfg)
+}
+
 pub fn run(args: RewardArgs) -> Result<()> {
     match args.command {
         Some(RewardCommand::Compare { a, b, json }) => {
@@ -153,7 +177,8 @@ pub fn run(args: RewardArgs) -> Result<()> {
             // with (so --summary or --plot never silently recompute them with the defaults).
             let cfg = match (&args.config, reinbot_reward::dataset::recorded(&dir)) {
                 (None, Some(recorded)) => recorded,
-                _ => load_config(&args.config)?,
+                (Some(_), _) => load_config(&args.config)?,
+                (None, None) => for_embodiment(&dir)?,
             };
             let bar = ProgressBar::new(1);
             bar.set_style(

@@ -99,10 +99,16 @@ pub struct TrainArgs {
     /// Write a checkpoint every N steps (the last few are kept).
     #[arg(long)]
     checkpoint_every: Option<usize>,
-    /// Cameras to use (comma-separated model camera keys, or `none` for a proprio + language
-    /// policy without vision) [default: every camera the dataset has].
+    /// Cameras to use (comma-separated dataset keys or their last part, e.g. `corner`; `none`
+    /// for a proprio + language policy without vision) [default: the embodiment's, which
+    /// inferred is every camera the dataset has].
     #[arg(long, value_delimiter = ',')]
     cameras: Vec<String>,
+    /// The robot's conventions (TOML: `reinbot dataset inspect DIR --write FILE` writes one)
+    /// [default: the config's [embodiment], else the dataset's meta/embodiment.toml, else
+    /// inferred from the data and printed].
+    #[arg(long, value_name = "FILE")]
+    embodiment: Option<PathBuf>,
     /// Give the network the scene-state token: the dataset's `observation.environment_state`
     /// (the simulator's `scene_obs`: the drawer's, door's, button's, switch's, LED's and bulb's
     /// states and the blocks' poses), as the robot's state is given.
@@ -224,12 +230,19 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     if let Some(c) = args.checkpoint_every {
         cfg.checkpoint_every = c;
     }
-    // Without a config file, the preset's cameras and action width follow the dataset.
-    if args.config.is_none()
-        && let Ok(ds) = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset)
-    {
-        cfg.adapt_to_dataset(&ds);
+    if let Some(path) = &args.embodiment {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading the embodiment {}", path.display()))?;
+        cfg.embodiment = Some(
+            reinbot_core::Embodiment::from_toml_str(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
+        );
     }
+    // The embodiment (given, stored beside the data, or inferred) fits the network to the data.
+    let ds = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset)
+        .with_context(|| format!("opening the training data {}", cfg.data.dataset.display()))?;
+    let resolved = cfg.fit_to_dataset(&ds)?;
+    eprint!("{}", resolved.report(&cfg.data.dataset));
     if !args.cameras.is_empty() {
         cfg.use_cameras(&args.cameras)?;
     }

@@ -61,7 +61,7 @@ fn collect_reward_train_serve_and_evaluate_on_metaworld() {
         reinbot(&["reward", data_s, "--config", reward_toml.to_str().unwrap()]),
         "reward",
     );
-    // The network fits the data: no cameras, the gripper found by its name, 38 arm values.
+    // The network fits the data: no cameras, the gripper found by its name (not `prev_gripper`).
     let run = tmp.path().join("run");
     let run_s = run.to_str().unwrap();
     let train = [
@@ -84,7 +84,7 @@ fn collect_reward_train_serve_and_evaluate_on_metaworld() {
         "train --dry-run",
     );
     let dry = String::from_utf8_lossy(&dry.stdout);
-    for line in ["cameras = []", "state_arm_dim = 38", "state_gripper = 3"] {
+    for line in ["cameras = []", "[embodiment.gripper.state]\nindex = 3"] {
         assert!(dry.contains(line), "{line} not in\n{dry}");
     }
     ok(

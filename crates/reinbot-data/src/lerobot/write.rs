@@ -45,6 +45,9 @@ pub struct WriterOptions {
     /// `names` to record for features (e.g. carried over from a dataset being rewritten, so a
     /// pass that adds columns keeps what the dimensions are called).
     pub feature_names: BTreeMap<String, Value>,
+    /// The robot's conventions, written as `meta/embodiment.toml` (reinbot's own data, and a
+    /// dataset rewritten from one that has it).
+    pub embodiment: Option<reinbot_core::Embodiment>,
 }
 
 impl Default for WriterOptions {
@@ -57,6 +60,7 @@ impl Default for WriterOptions {
             video_file_mb: 200,
             overwrite: false,
             feature_names: BTreeMap::new(),
+            embodiment: None,
         }
     }
 }
@@ -82,6 +86,8 @@ impl WriterOptions {
                 .filter(|(_, f)| !f.names.is_null())
                 .map(|(k, f)| (k.clone(), f.names.clone()))
                 .collect(),
+            // A stored file that does not parse is reported where the dataset is used.
+            embodiment: crate::embodiment::stored(ds.root()).ok().flatten(),
             ..Default::default()
         }
     }
@@ -671,6 +677,10 @@ impl DatasetWriter {
             &json!({ "episodes": metas }),
         )?;
 
+        if let Some(e) = &self.opts.embodiment {
+            let path = root.join(reinbot_core::embodiment::EMBODIMENT_FILE);
+            std::fs::write(&path, e.to_toml()).map_err(crate::io_error(&path))?;
+        }
         publish(&root, &self.final_root, self.opts.overwrite)?;
         self.finished = true;
         Ok(WriteSummary {
