@@ -178,7 +178,7 @@ impl TrainConfig {
     }
 
     /// Keeps only the cameras named in `keys` (dataset keys, or their last part: `corner` for
-    /// `observation.images.corner`; `none` alone keeps none), in that order. Call it after
+    /// `observation.images.corner`; `none` alone keeps none), in the dataset's order. Call it after
     /// [`Self::fit_to_dataset`]. A network without cameras has no vision encoder and no image
     /// decoder: it acts from proprioception and language.
     pub fn use_cameras(&mut self, keys: &[String]) -> Result<(), TrainError> {
@@ -242,6 +242,12 @@ impl TrainConfig {
             .zip(pads.into_iter().chain(std::iter::repeat(0)))
             .filter(|(c, _)| keep(c))
             .unzip();
+        self.set_cameras(cams, pads);
+    }
+
+    /// The network's cameras and their augmentation pads; without cameras the network has no
+    /// image decoder and there are no features to cache.
+    fn set_cameras(&mut self, cams: Vec<reinbot_model::config::CameraConfig>, pads: Vec<usize>) {
         self.model.cameras = cams;
         self.data.shift_pad = pads;
         if self.model.cameras.is_empty() {
@@ -296,12 +302,7 @@ impl TrainConfig {
                 }
             })
             .unzip();
-        self.model.cameras = cams;
-        self.data.shift_pad = pads;
-        if self.model.cameras.is_empty() {
-            self.model.image_decoder = None;
-            self.data.feature_cache = false;
-        }
+        self.set_cameras(cams, pads);
         self.model.embodiment.state_arm_dim = e.state_inputs().len();
         self.model.embodiment.action_arm_dim = e.action_outputs().len();
         self.embodiment = Some(e.clone());
