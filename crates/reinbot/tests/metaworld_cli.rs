@@ -6,28 +6,13 @@
 mod common;
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Command;
+
+use common::{ok, reinbot};
 
 fn metaworld_python() -> PathBuf {
     let requirements = common::repo().join("clients/metaworld/requirements.txt");
     common::python_venv("metaworld-venv", &["-r", requirements.to_str().unwrap()])
-}
-
-fn ok(o: Output, what: &str) -> Output {
-    assert!(
-        o.status.success(),
-        "{what} failed:\n{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn reinbot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_reinbot"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 #[test]

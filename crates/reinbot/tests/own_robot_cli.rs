@@ -3,8 +3,11 @@
 //! camera named `corner`. inspect → reward → train (tiny, with the camera) → act on native
 //! observations; and the errors where the data cannot tell.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+
+use common::reinbot;
 
 use reinbot_core::columns::{ACTION, DONE, STATE, SUCCESS};
 use reinbot_data::lerobot::{DatasetWriter, WriterOptions};
@@ -12,20 +15,14 @@ use reinbot_data::{Column, Episode, EpisodeMeta};
 
 const CAMERA: &str = "observation.images.corner";
 
-fn reinbot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_reinbot"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(out: Output, what: &str) -> String {
-    let (o, e) = (
+/// What `what` printed, after asserting that it succeeded.
+fn ok(out: std::process::Output, what: &str) -> String {
+    let out = common::ok(out, what);
+    format!(
+        "{}{}",
         String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr),
-    );
-    assert!(out.status.success(), "{what} failed:\n{o}\n{e}");
-    format!("{o}{e}")
+        String::from_utf8_lossy(&out.stderr)
+    )
 }
 
 /// Episodes of a Meta-World-like robot: the grip command moves the gripper opening the

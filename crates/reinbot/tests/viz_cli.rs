@@ -5,7 +5,6 @@
 use std::path::Path;
 use std::process::Command;
 
-#[allow(dead_code)] // `serve` is for the server tests.
 mod common;
 
 use burn::prelude::*;

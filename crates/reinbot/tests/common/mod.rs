@@ -1,8 +1,11 @@
-//! Helpers the CLI tests share: Python environments from PyPI and a `reinbot serve` child.
+//! Helpers the CLI tests share: the `reinbot` binary, Python environments from PyPI and a
+//! `reinbot serve` child.
+// Each test binary uses some of these helpers.
+#![allow(dead_code)]
 
 use std::io::{BufRead, BufReader, Lines};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStderr, Command, Stdio};
+use std::process::{Child, ChildStderr, Command, Output, Stdio};
 
 pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -59,4 +62,23 @@ pub fn serve(model: &Path) -> (Child, String, Lines<BufReader<ChildStderr>>) {
         .expect(&banner)
         .to_string();
     (server, port, lines)
+}
+
+/// Runs the `reinbot` binary under test with `args`.
+pub fn reinbot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_reinbot"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// `o`, after asserting that `what` succeeded (its stdout and stderr shown if not).
+pub fn ok(o: Output, what: &str) -> Output {
+    assert!(
+        o.status.success(),
+        "{what} failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
 }
