@@ -25,7 +25,7 @@ pub use shard::Shard;
 pub use vocab::{
     AdvantageSignal, CameraFit, CameraRole, ChunkExecution, FailureMode, GripperKind, PerComponent,
     Preset, RewardComponent, RewardMode, RewardPreset, RtgConditioning, RtgScale, RwrWeighting,
-    SceneName, Source, Stage, SubgoalSource, Suite, UnknownName, Variant, VideoCodec,
+    SceneName, Source, Stage, SubgoalSource, SuccessRule, Suite, UnknownName, Variant, VideoCodec,
 };
 
 /// Errors from writing images.

@@ -404,6 +404,21 @@ vocabulary! {
 }
 
 vocabulary! {
+    /// Whether each episode succeeded, for the sparse return and completion.
+    "success rule", pub enum SuccessRule {
+        Recorded = "recorded": "as the data record it: a `next.success` column or reinbot's episode metadata (an error where there is neither)",
+        LastFrame = "last_frame": "assume every episode succeeded at its last frame (demonstrations that all reach the goal)",
+        Never = "never": "assume no episode succeeded (play or failure data)",
+    }
+}
+
+impl Default for SuccessRule {
+    fn default() -> Self {
+        SuccessRule::Recorded
+    }
+}
+
+vocabulary! {
     /// How a camera whose aspect differs from the network's input keeps its aspect.
     "camera fit", pub enum CameraFit {
         Crop = "crop": "crop the centre to the input's aspect, then resize",

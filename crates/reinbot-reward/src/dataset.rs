@@ -328,6 +328,18 @@ pub fn reward_shard(
     reward_into(ds, root, cfg, shard, out, overwrite, workers, tick)
 }
 
+/// Marks `ep` as a success at its last frame, or as a failure, in its metadata and in its
+/// `next.success` column where it has one.
+fn assume_success(ep: &mut Episode, success: bool) {
+    ep.meta.success = success;
+    let n = ep.len();
+    if let Some(Column::Bool(flags)) = ep.columns.get_mut(reinbot_core::columns::SUCCESS) {
+        for (t, f) in flags.iter_mut().enumerate() {
+            *f = success && t + 1 == n;
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn reward_into(
     ds: LeRobotDataset,
@@ -339,6 +351,30 @@ fn reward_into(
     workers: usize,
     tick: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<RewardSummary, RewardError> {
+    use reinbot_core::SuccessRule;
+    match cfg.success {
+        SuccessRule::Recorded if !ds.records_success() => {
+            return Err(RewardError::Missing {
+                file: root.display().to_string(),
+                what: format!(
+                    "to know which episodes succeeded, and the data has no `{}` column and no \
+                     reinbot metadata: say what to assume (`--success last_frame | never`, \
+                     config field `success`)",
+                    reinbot_core::columns::SUCCESS
+                ),
+            });
+        }
+        SuccessRule::Recorded => {}
+        rule => tracing::warn!(
+            "{}: every episode is taken as {} (success = {rule}), not as the data record it",
+            root.display(),
+            if rule == SuccessRule::LastFrame {
+                "a success at its last frame"
+            } else {
+                "a failure"
+            }
+        ),
+    }
     let pool = worker_pool(workers)?;
     let start = std::time::Instant::now();
     let ctx = RewardContext::of(&ds, root, cfg, &pool)?;
@@ -353,6 +389,11 @@ fn reward_into(
                 .par_iter()
                 .map(|&i| {
                     let mut ep = ds.read_episode(i)?;
+                    match cfg.success {
+                        reinbot_core::SuccessRule::Recorded => {}
+                        reinbot_core::SuccessRule::LastFrame => assume_success(&mut ep, true),
+                        reinbot_core::SuccessRule::Never => assume_success(&mut ep, false),
+                    }
                     let r = rewards_of(&ep, i, &ctx, cfg)?;
                     attach(&mut ep, &r, cfg);
                     Ok(ep)

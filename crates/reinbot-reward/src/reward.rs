@@ -62,6 +62,8 @@ pub struct RewardConfig {
     /// states at which a reference keyframe counts as reached.
     pub reach_tolerance: f32,
     pub orb: OrbConfig,
+    /// Where each episode's success comes from.
+    pub success: reinbot_core::SuccessRule,
 }
 
 impl Default for RewardConfig {
@@ -78,6 +80,7 @@ impl Default for RewardConfig {
             subgoal_source: SubgoalSource::Own,
             reach_tolerance: REACH_TOLERANCE,
             orb: OrbConfig::default(),
+            success: reinbot_core::SuccessRule::Recorded,
         }
     }
 }

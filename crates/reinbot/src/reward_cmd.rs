@@ -35,6 +35,10 @@ pub struct RewardArgs {
     /// Where --shard writes its part (--force replaces an existing one).
     #[arg(long, value_name = "DIR", requires = "shard")]
     shard_out: Option<PathBuf>,
+    /// Where each episode's success comes from [default: the config's, `recorded`: the data's
+    /// `next.success` or reinbot metadata, an error where there is neither].
+    #[arg(long, value_name = "RULE")]
+    success: Option<reinbot_core::SuccessRule>,
     /// Print return statistics per data source and task.
     #[arg(long)]
     summary: bool,
@@ -114,9 +118,29 @@ pub fn load_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
     }
 }
 
-/// The paper's reward config with the sub-goal joints and gripper of the dataset's
-/// embodiment (stored beside it, or inferred and printed).
-fn for_embodiment(dir: &Path) -> Result<RewardConfig> {
+/// Which of the sub-goal fields taken from the embodiment (`subgoals.joints`,
+/// `subgoals.gripper`) the reward config file at `path` leaves unset.
+fn unset_subgoal_fields(path: &Path) -> Result<(bool, bool)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading reward config {}", path.display()))?;
+    let table: toml::Table =
+        toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let sub = table.get("subgoals").and_then(|v| v.as_table());
+    let unset = |k: &str| sub.is_none_or(|t| !t.contains_key(k));
+    Ok((unset("joints"), unset("gripper")))
+}
+
+/// Sets the sub-goal joints (`joints`) and the gripper signal and its threshold (`gripper`)
+/// from the dataset's embodiment (stored beside it, or inferred and printed).
+fn fill_from_embodiment(
+    dir: &Path,
+    cfg: &mut RewardConfig,
+    joints: bool,
+    gripper: bool,
+) -> Result<()> {
+    if !joints && !gripper {
+        return Ok(());
+    }
     let ds = reinbot_data::lerobot::LeRobotDataset::open(dir)?;
     let r = reinbot_data::embodiment::resolve(&ds, None).with_context(|| {
         format!(
@@ -129,13 +153,15 @@ fn for_embodiment(dir: &Path) -> Result<RewardConfig> {
     if r.origin != reinbot_data::embodiment::Origin::Stored {
         eprint!("{}", r.report(dir));
     }
-    let mut cfg = RewardConfig::default();
-    cfg.subgoals.joints = r.embodiment.subgoal_joints;
-    cfg.subgoals.gripper =
-        reinbot_reward::subgoal::GripperSignal::Action(r.embodiment.gripper.action.index);
-    let g = r.embodiment.gripper.action;
-    cfg.subgoals.gripper_threshold = (g.open + g.closed) / 2.0;
-    Ok(cfg)
+    if joints {
+        cfg.subgoals.joints = r.embodiment.subgoal_joints;
+    }
+    if gripper {
+        let g = r.embodiment.gripper.action;
+        cfg.subgoals.gripper = reinbot_reward::subgoal::GripperSignal::Action(g.index);
+        cfg.subgoals.gripper_threshold = (g.open + g.closed) / 2.0;
+    }
+    Ok(())
 }
 
 pub fn run(args: RewardArgs) -> Result<()> {
@@ -175,11 +201,24 @@ pub fn run(args: RewardArgs) -> Result<()> {
             )?;
             // Without --config, rewards already in the dataset keep the config they were made
             // with (so --summary or --plot never silently recompute them with the defaults).
-            let cfg = match (&args.config, reinbot_reward::dataset::recorded(&dir)) {
+            // Sub-goal fields a new config does not set come from the dataset's embodiment.
+            let mut cfg = match (&args.config, reinbot_reward::dataset::recorded(&dir)) {
                 (None, Some(recorded)) => recorded,
-                (Some(_), _) => load_config(&args.config)?,
-                (None, None) => for_embodiment(&dir)?,
+                (Some(path), _) => {
+                    let mut cfg = load_config(&args.config)?;
+                    let (joints, gripper) = unset_subgoal_fields(path)?;
+                    fill_from_embodiment(&dir, &mut cfg, joints, gripper)?;
+                    cfg
+                }
+                (None, None) => {
+                    let mut cfg = RewardConfig::default();
+                    fill_from_embodiment(&dir, &mut cfg, true, true)?;
+                    cfg
+                }
             };
+            if let Some(rule) = args.success {
+                cfg.success = rule;
+            }
             let bar = ProgressBar::new(1);
             bar.set_style(
                 ProgressStyle::with_template("reward [{bar:30}] {pos}/{len} episodes, eta {eta}")

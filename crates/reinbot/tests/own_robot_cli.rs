@@ -6,6 +6,7 @@
 mod common;
 
 use std::path::Path;
+use std::process::Command;
 
 use common::reinbot;
 
@@ -245,4 +246,59 @@ fn where_the_data_cannot_tell_training_names_the_field_to_set() {
     let data = tmp.path().join("unnamed");
     let out = reinbot(&["dataset", "inspect", data.to_str().unwrap()]);
     assert!(!out.status.success());
+}
+
+/// lerobot's own image fixture without its `next.success` feature, copied to `dir`.
+fn fixture_without_success(dir: &Path) {
+    let src = common::repo().join("crates/reinbot-data/tests/data/lerobot_v3_images");
+    let ok = Command::new("cp")
+        .arg("-r")
+        .arg(&src)
+        .arg(dir)
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let info = dir.join("meta/info.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&info).unwrap()).unwrap();
+    v["features"]
+        .as_object_mut()
+        .unwrap()
+        .remove(SUCCESS)
+        .unwrap();
+    std::fs::write(&info, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn reward_asks_how_success_is_decided_and_takes_subgoals_from_the_embodiment() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    fixture_without_success(&data);
+    let data_s = data.to_str().unwrap();
+    let out = reinbot(&["reward", data_s]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "rewarded without knowing success");
+    assert!(err.contains("--success last_frame | never"), "{err}");
+
+    // A config file that sets neither the joints nor the gripper gets the embodiment's.
+    let config = tmp.path().join("reward.toml");
+    std::fs::write(&config, "[subgoals]\nvel_eps = 0.05\n").unwrap();
+    let said = ok(
+        reinbot(&[
+            "reward",
+            data_s,
+            "--config",
+            config.to_str().unwrap(),
+            "--success",
+            "never",
+        ]),
+        "reward --success never",
+    );
+    assert!(said.contains("taken as a failure"), "{said}");
+    let meta = std::fs::read_to_string(data.join("meta/reinbot_reward.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&meta).unwrap();
+    let sub = &v["config"]["subgoals"];
+    assert_eq!(sub["joints"], serde_json::json!([0, 7]), "{sub}");
+    assert_eq!(sub["gripper"], serde_json::json!({"action": 6}), "{sub}");
+    assert_eq!(v["config"]["success"], "never");
 }

@@ -414,6 +414,12 @@ impl LeRobotDataset {
             .unwrap_or_default()
     }
 
+    /// Whether the dataset says which episodes succeeded: reinbot's metadata or a
+    /// `next.success` column.
+    pub fn records_success(&self) -> bool {
+        self.metas.is_some() || self.features.iter().any(|(k, _)| k == SUCCESS)
+    }
+
     /// Whether each episode succeeded: from reinbot's metadata, else the last `next.success`
     /// of each episode (read without touching the cameras), else false.
     pub fn success_flags(&self) -> Result<Vec<bool>, DataError> {
