@@ -41,7 +41,7 @@ pub fn decode_request(
             .ok_or_else(|| format!("request key `{key}` names camera {c}; the model has fewer"))?;
         let v = field(&obs, key)
             .ok_or_else(|| format!("missing key `{key}` (camera {})", camera.key))?;
-        images.push(decode_image(v, key, camera.size)?);
+        images.push(decode_image(v, key)?);
     }
     let state = decode_array(
         field(&obs, &keys.state).ok_or_else(|| format!("missing key `{}`", keys.state))?,
@@ -87,16 +87,19 @@ pub fn decode_request(
 }
 
 /// A camera frame of `[h, w, 3]` (or `[3, h, w]`), u8 or float in [0, 1], as RGB bytes.
-fn decode_image(v: &Value, key: &str, [h, w]: [usize; 2]) -> Result<Image, String> {
+/// A camera frame as the robot sends it: `[h, w, 3]` or `[3, h, w]`, at the camera's own size
+/// (the policy fits it to the network's input, as training did).
+fn decode_image(v: &Value, key: &str) -> Result<Image, String> {
     let a = decode_array(v, key)?;
-    let hwc = a.shape == [h, w, 3];
-    let chw = a.shape == [3, h, w];
-    if !hwc && !chw {
-        return Err(format!(
-            "`{key}` has shape {:?}; the model expects [{h}, {w}, 3] (or [3, {h}, {w}])",
-            a.shape
-        ));
-    }
+    let (hwc, h, w) = match a.shape.as_slice() {
+        &[h, w, 3] if h > 0 && w > 0 => (true, h, w),
+        &[3, h, w] if h > 0 && w > 0 => (false, h, w),
+        shape => {
+            return Err(format!(
+                "`{key}` has shape {shape:?}; expected an RGB frame [height, width, 3] (or [3, height, width])"
+            ));
+        }
+    };
     let scale = if a.dtype.ends_with("u1") { 1.0 } else { 255.0 };
     let mut data = vec![0u8; h * w * 3];
     for y in 0..h {
@@ -164,5 +167,30 @@ mod tests {
         bad[3] = f32::NAN;
         let nan = decode_request(&request(Some(&bad)), &keys, &model).unwrap_err();
         assert!(nan.contains("non-finite"), "{nan}");
+    }
+
+    #[test]
+    fn frames_arrive_at_the_cameras_own_size_and_other_shapes_are_refused() {
+        let model = ModelConfig::for_preset(reinbot_core::Preset::Tiny);
+        let mut keys = default_keys(&model);
+        keys.cameras.truncate(1);
+        let mut model = model;
+        model.cameras.truncate(1);
+        let frame = |shape: &[usize]| {
+            let n: usize = shape.iter().product();
+            pack(&Value::Map(vec![
+                ("observation/state".into(), encode_f32(&[0.0; 15], &[15])),
+                (
+                    keys.cameras[0].as_str().into(),
+                    encode_f32(&vec![0.5; n], shape),
+                ),
+            ]))
+        };
+        let obs = decode_request(&frame(&[84, 60, 3]), &keys, &model).unwrap();
+        assert_eq!((obs.images[0].width, obs.images[0].height), (60, 84));
+        let obs = decode_request(&frame(&[3, 20, 30]), &keys, &model).unwrap();
+        assert_eq!((obs.images[0].width, obs.images[0].height), (30, 20));
+        let bad = decode_request(&frame(&[84, 84]), &keys, &model).unwrap_err();
+        assert!(bad.contains("[height, width, 3]"), "{bad}");
     }
 }

@@ -71,7 +71,8 @@ fn malformed(model: &ModelConfig, valid: &Value) -> Vec<Vec<u8>> {
         good[..good.len() / 2].to_vec(),
         with(&keys.state, dtype),
         with(&keys.state, encode_f32(&[f32::NAN; 12], &[12])),
-        with(&camera, encode_u8(&[7; 12], &[2, 2, 3])),
+        // Frames of any size are fitted to the network; four channels are no RGB frame.
+        with(&camera, encode_u8(&[7; 16], &[2, 2, 4])),
         // {"x": bin32 of a claimed 4 GB}, with 3 bytes behind the claim.
         vec![0x81, 0xa1, b'x', 0xc6, 0xff, 0xff, 0xff, 0xff, 1, 2, 3],
         pack(&Value::Map(vec![(

@@ -16,6 +16,17 @@ pub fn repo() -> PathBuf {
 /// while the others wait, and a marker written after pip succeeds tells a finished
 /// environment from one that an interrupted run left half-made.
 pub fn python_venv(name: &str, pip_args: &[&str]) -> PathBuf {
+    venv_of(Command::new("python3"), name, pip_args)
+}
+
+/// [`python_venv`] on Python 3.12 (pyenv's 3.12.1), for packages that need it (lerobot 0.6).
+pub fn python312_venv(name: &str, pip_args: &[&str]) -> PathBuf {
+    let mut python = Command::new("python3.12");
+    python.env("PYENV_VERSION", "3.12.1");
+    venv_of(python, name, pip_args)
+}
+
+fn venv_of(mut interpreter: Command, name: &str, pip_args: &[&str]) -> PathBuf {
     static INSTALLING: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _one_at_a_time = INSTALLING.lock().unwrap_or_else(|e| e.into_inner());
     let venv = repo().join("target").join(name);
@@ -23,11 +34,11 @@ pub fn python_venv(name: &str, pip_args: &[&str]) -> PathBuf {
     let done = venv.join(".installed");
     if !done.exists() {
         let _ = std::fs::remove_dir_all(&venv);
-        let ok = Command::new("python3")
+        let ok = interpreter
             .args(["-m", "venv"])
             .arg(&venv)
             .status()
-            .expect("python3")
+            .expect("a Python interpreter")
             .success();
         assert!(ok, "python3 -m venv {} failed", venv.display());
         let ok = Command::new(venv.join("bin/pip"))
