@@ -409,6 +409,7 @@ vocabulary! {
         Recorded = "recorded": "as the data record it: a `next.success` column or reinbot's episode metadata (an error where there is neither)",
         LastFrame = "last_frame": "assume every episode succeeded at its last frame (demonstrations that all reach the goal)",
         Never = "never": "assume no episode succeeded (play or failure data)",
+        FromReward = "from_reward": "an episode succeeds where its recorded `next.reward` reaches `success_threshold`",
     }
 }
 

@@ -19,8 +19,8 @@ pub struct DatasetSummary {
     pub sources: BTreeMap<String, usize>,
     /// Source → number of its episodes with an instruction (what fine-tuning trains on).
     pub annotated: BTreeMap<String, usize>,
-    /// Fraction of episodes that succeeded.
-    pub success_rate: f64,
+    /// Fraction of episodes that succeeded; None where the data do not record success.
+    pub success_rate: Option<f64>,
     /// Episodes, frames, annotated episodes and successes of each source in each scene.
     pub parts: Vec<PartSummary>,
     /// Feature → dtype and shape.
@@ -36,7 +36,7 @@ pub struct PartSummary {
     pub frames: usize,
     /// Of them, with an instruction.
     pub annotated: usize,
-    pub success_rate: f64,
+    pub success_rate: Option<f64>,
 }
 
 pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
@@ -61,7 +61,9 @@ pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
         part[0] += 1;
         part[1] += e.length;
         part[2] += labelled as usize;
-        part[3] += flags.get(i).copied().unwrap_or(false) as usize;
+        part[3] += flags
+            .as_ref()
+            .is_some_and(|f| f.get(i).copied().unwrap_or(false)) as usize;
     }
     let parts = parts
         .into_iter()
@@ -72,7 +74,9 @@ pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
                 episodes,
                 frames,
                 annotated,
-                success_rate: successes as f64 / episodes.max(1) as f64,
+                success_rate: flags
+                    .is_some()
+                    .then(|| successes as f64 / episodes.max(1) as f64),
             },
         )
         .collect();
@@ -88,7 +92,9 @@ pub fn summarise(ds: &LeRobotDataset) -> Result<DatasetSummary, DataError> {
         tasks,
         sources,
         annotated,
-        success_rate: flags.iter().filter(|s| **s).count() as f64 / flags.len().max(1) as f64,
+        success_rate: flags
+            .as_ref()
+            .map(|f| f.iter().filter(|s| **s).count() as f64 / f.len().max(1) as f64),
         parts,
         features,
     })

@@ -67,11 +67,8 @@ fn collection_mixes_sources_and_is_the_same_for_any_number_of_workers() {
     }
     let summary = summarise(&da).unwrap();
     assert_eq!(summary.episodes, da.num_episodes());
-    assert!(
-        summary.success_rate > 0.5 && summary.success_rate < 1.0,
-        "{}",
-        summary.success_rate
-    );
+    let rate = summary.success_rate.expect("collected data record success");
+    assert!(rate > 0.5 && rate < 1.0, "{rate}");
     assert_eq!(summary.annotated["expert"], summary.sources["expert"]);
     assert_eq!(summary.annotated.get("noisy").copied().unwrap_or(0), 0);
     // A recipe can annotate the noisy rollouts too.

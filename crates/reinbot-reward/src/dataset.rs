@@ -328,15 +328,80 @@ pub fn reward_shard(
     reward_into(ds, root, cfg, shard, out, overwrite, workers, tick)
 }
 
-/// Marks `ep` as a success at its last frame, or as a failure, in its metadata and in its
-/// `next.success` column where it has one.
-fn assume_success(ep: &mut Episode, success: bool) {
-    ep.meta.success = success;
-    let n = ep.len();
-    if let Some(Column::Bool(flags)) = ep.columns.get_mut(reinbot_core::columns::SUCCESS) {
-        for (t, f) in flags.iter_mut().enumerate() {
-            *f = success && t + 1 == n;
-        }
+/// Which episodes succeeded, as the config's rule decides it (checked against the data once).
+enum SuccessFrom {
+    Recorded,
+    Assumed(bool),
+    Reward(f32),
+}
+
+impl SuccessFrom {
+    fn of(ds: &LeRobotDataset, root: &Path, cfg: &RewardConfig) -> Result<Self, RewardError> {
+        use reinbot_core::SuccessRule;
+        use reinbot_core::columns::{REWARD, SUCCESS};
+        let missing = |what: String| RewardError::Missing {
+            file: root.display().to_string(),
+            what,
+        };
+        let (from, assumed) = match cfg.success {
+            SuccessRule::Recorded if !ds.records_success() => {
+                return Err(missing(format!(
+                    "to know which episodes succeeded, and the data has no `{SUCCESS}` column and \
+                     no reinbot metadata: say what to assume (`--success last_frame | never | \
+                     from_reward`, config field `success`)"
+                )));
+            }
+            SuccessRule::Recorded => return Ok(Self::Recorded),
+            SuccessRule::LastFrame => (Self::Assumed(true), "a success at its last frame".into()),
+            SuccessRule::Never => (Self::Assumed(false), "a failure".into()),
+            SuccessRule::FromReward => {
+                let Some(x) = cfg.success_threshold.filter(|x| x.is_finite()) else {
+                    return Err(missing(
+                        "`success_threshold` (`--success-threshold X`): `success = from_reward` \
+                         needs the reward at or above which a frame succeeds"
+                            .into(),
+                    ));
+                };
+                if !ds.features().iter().any(|(k, _)| k == REWARD) {
+                    return Err(missing(format!(
+                        "a `{REWARD}` column for `success = from_reward`: choose another rule"
+                    )));
+                }
+                let assumed = format!("a success from its first frame whose `{REWARD}` is ≥ {x}");
+                (Self::Reward(x), assumed)
+            }
+        };
+        tracing::warn!(
+            "{}: every episode is taken as {assumed} (success = {}), not as the data record it",
+            root.display(),
+            cfg.success
+        );
+        Ok(from)
+    }
+
+    /// Sets `ep`'s success in its metadata and its `next.success` column (added where absent).
+    fn apply(&self, ep: &mut Episode, root: &Path, episode: usize) -> Result<(), RewardError> {
+        let n = ep.len();
+        let flags: Vec<bool> = match *self {
+            Self::Recorded => return Ok(()),
+            Self::Assumed(success) => (0..n).map(|t| success && t + 1 == n).collect(),
+            Self::Reward(x) => {
+                let Some(r) = ep.f32(reinbot_core::columns::REWARD).map(|(_, r)| r) else {
+                    return Err(RewardError::Missing {
+                        file: root.display().to_string(),
+                        what: format!("`{}` in episode {episode}", reinbot_core::columns::REWARD),
+                    });
+                };
+                let first = r.iter().position(|&v| v >= x).unwrap_or(n);
+                (0..n).map(|t| t >= first).collect()
+            }
+        };
+        ep.meta.success = flags.iter().any(|&f| f);
+        ep.columns.insert(
+            reinbot_core::columns::SUCCESS.to_string(),
+            Column::Bool(flags),
+        );
+        Ok(())
     }
 }
 
@@ -351,30 +416,7 @@ fn reward_into(
     workers: usize,
     tick: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<RewardSummary, RewardError> {
-    use reinbot_core::SuccessRule;
-    match cfg.success {
-        SuccessRule::Recorded if !ds.records_success() => {
-            return Err(RewardError::Missing {
-                file: root.display().to_string(),
-                what: format!(
-                    "to know which episodes succeeded, and the data has no `{}` column and no \
-                     reinbot metadata: say what to assume (`--success last_frame | never`, \
-                     config field `success`)",
-                    reinbot_core::columns::SUCCESS
-                ),
-            });
-        }
-        SuccessRule::Recorded => {}
-        rule => tracing::warn!(
-            "{}: every episode is taken as {} (success = {rule}), not as the data record it",
-            root.display(),
-            if rule == SuccessRule::LastFrame {
-                "a success at its last frame"
-            } else {
-                "a failure"
-            }
-        ),
-    }
+    let success = SuccessFrom::of(&ds, root, cfg)?;
     let pool = worker_pool(workers)?;
     let start = std::time::Instant::now();
     let ctx = RewardContext::of(&ds, root, cfg, &pool)?;
@@ -389,11 +431,7 @@ fn reward_into(
                 .par_iter()
                 .map(|&i| {
                     let mut ep = ds.read_episode(i)?;
-                    match cfg.success {
-                        reinbot_core::SuccessRule::Recorded => {}
-                        reinbot_core::SuccessRule::LastFrame => assume_success(&mut ep, true),
-                        reinbot_core::SuccessRule::Never => assume_success(&mut ep, false),
-                    }
+                    success.apply(&mut ep, root, i)?;
                     let r = rewards_of(&ep, i, &ctx, cfg)?;
                     attach(&mut ep, &r, cfg);
                     Ok(ep)

@@ -64,6 +64,8 @@ pub struct RewardConfig {
     pub orb: OrbConfig,
     /// Where each episode's success comes from.
     pub success: reinbot_core::SuccessRule,
+    /// With `success = "from_reward"`: the recorded reward at or above which a frame succeeds.
+    pub success_threshold: Option<f32>,
 }
 
 impl Default for RewardConfig {
@@ -81,6 +83,7 @@ impl Default for RewardConfig {
             reach_tolerance: REACH_TOLERANCE,
             orb: OrbConfig::default(),
             success: reinbot_core::SuccessRule::Recorded,
+            success_threshold: None,
         }
     }
 }

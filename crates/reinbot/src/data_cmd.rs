@@ -428,13 +428,17 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&s)?);
             } else {
+                let percent = |rate: Option<f64>| match rate {
+                    Some(r) => format!("{:.1}%", 100.0 * r),
+                    None => "not recorded".to_string(),
+                };
                 println!(
-                    "{}: {} episodes, {} frames at {} fps, success rate {:.1}%",
+                    "{}: {} episodes, {} frames at {} fps, success {}",
                     dir.display(),
                     s.episodes,
                     s.frames,
                     s.fps,
-                    100.0 * s.success_rate
+                    percent(s.success_rate)
                 );
                 println!(
                     "  {:<10} {:<5} {:>8} {:>8} {:>10} {:>8}",
@@ -442,13 +446,13 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                 );
                 for p in &s.parts {
                     println!(
-                        "  {:<10} {:<5} {:>8} {:>8} {:>10} {:>7.1}%",
+                        "  {:<10} {:<5} {:>8} {:>8} {:>10} {:>8}",
                         p.source.name(),
                         p.scene.name(),
                         p.episodes,
                         p.frames,
                         p.annotated,
-                        100.0 * p.success_rate
+                        percent(p.success_rate)
                     );
                 }
                 println!("tasks ({}):", s.tasks.len());

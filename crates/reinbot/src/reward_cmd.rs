@@ -39,6 +39,10 @@ pub struct RewardArgs {
     /// `next.success` or reinbot metadata, an error where there is neither].
     #[arg(long, value_name = "RULE")]
     success: Option<reinbot_core::SuccessRule>,
+    /// With `--success from_reward`: the recorded `next.reward` at or above which a frame
+    /// counts as a success (config field `success_threshold`).
+    #[arg(long, value_name = "X")]
+    success_threshold: Option<f32>,
     /// Print return statistics per data source and task.
     #[arg(long)]
     summary: bool,
@@ -216,6 +220,9 @@ pub fn run(args: RewardArgs) -> Result<()> {
                     cfg
                 }
             };
+            if let Some(x) = args.success_threshold {
+                cfg.success_threshold = Some(x);
+            }
             if let Some(rule) = args.success {
                 cfg.success = rule;
             }

@@ -302,3 +302,37 @@ fn reward_asks_how_success_is_decided_and_takes_subgoals_from_the_embodiment() {
     assert_eq!(sub["gripper"], serde_json::json!({"action": 6}), "{sub}");
     assert_eq!(v["config"]["success"], "never");
 }
+
+#[test]
+fn reward_can_take_success_from_the_recorded_reward() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    fixture_without_success(&data);
+    let data_s = data.to_str().unwrap();
+    // Not recorded is not "every episode failed".
+    let said = ok(reinbot(&["dataset", "info", data_s]), "info");
+    assert!(said.contains("success not recorded"), "{said}");
+    let out = reinbot(&["reward", data_s, "--success", "from_reward"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "from_reward without a threshold");
+    assert!(err.contains("success_threshold"), "{err}");
+
+    // The fixture's episodes peak at rewards 1.375, 1.75 and 4.375 (and recorded successes in
+    // the first and the last): at 2.5 only the last succeeds.
+    let said = ok(
+        reinbot(&[
+            "reward",
+            data_s,
+            "--success",
+            "from_reward",
+            "--success-threshold",
+            "2.5",
+        ]),
+        "reward --success from_reward",
+    );
+    assert!(said.contains("`next.reward` is ≥ 2.5"), "{said}");
+    let info = common::ok(reinbot(&["dataset", "info", data_s, "--json"]), "info");
+    let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    let rate = v["success_rate"].as_f64().unwrap();
+    assert!((rate - 1.0 / 3.0).abs() < 1e-9, "{v}");
+}

@@ -421,13 +421,13 @@ impl LeRobotDataset {
     }
 
     /// Whether each episode succeeded: from reinbot's metadata, else the last `next.success`
-    /// of each episode (read without touching the cameras), else false.
-    pub fn success_flags(&self) -> Result<Vec<bool>, DataError> {
+    /// of each episode (read without touching the cameras); None where the data say neither.
+    pub fn success_flags(&self) -> Result<Option<Vec<bool>>, DataError> {
         if let Some(m) = &self.metas {
-            return Ok(m.iter().map(|e| e.success).collect());
+            return Ok(Some(m.iter().map(|e| e.success).collect()));
         }
         if !self.features.iter().any(|(k, _)| k == SUCCESS) {
-            return Ok(vec![false; self.episodes.len()]);
+            return Ok(None);
         }
         let mut last: HashMap<i64, bool> = HashMap::new();
         let mut files: Vec<(i64, i64)> = self
@@ -453,7 +453,8 @@ impl LeRobotDataset {
             .episodes
             .iter()
             .map(|e| last.get(&(e.index as i64)).copied().unwrap_or(false))
-            .collect())
+            .collect::<Vec<_>>()
+            .into())
     }
 
     /// Reads episode `i` (by position) with every feature.
