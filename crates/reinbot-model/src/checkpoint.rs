@@ -115,6 +115,27 @@ pub fn load_processor(dir: &Path) -> Result<serde_json::Value, ModelError> {
     serde_json::from_str(&text).map_err(|e| file_error(&path, e))
 }
 
+/// The checkpoint's [`reinbot_core::Processor`], with an error that says what to do when it
+/// predates the stored embodiment.
+pub fn processor(dir: &Path) -> Result<reinbot_core::Processor, ModelError> {
+    let path = dir.join(PROCESSOR);
+    let value = load_processor(dir)?;
+    if value.is_null() {
+        return Err(file_error(
+            &path,
+            "no such file: the checkpoint is incomplete",
+        ));
+    }
+    if value.get("embodiment").is_none() {
+        return Err(file_error(
+            &path,
+            "no `embodiment`: the checkpoint predates reinbot storing the robot's conventions; \
+             train it again with this version",
+        ));
+    }
+    serde_json::from_value(value).map_err(|e| file_error(&path, e))
+}
+
 /// Loads weights into `net`; every tensor must be present with its shape.
 pub fn load_weights(net: &mut ReinboT, path: &Path) -> Result<(), ModelError> {
     if !path.exists() {

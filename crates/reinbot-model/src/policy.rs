@@ -75,11 +75,7 @@ impl NetworkPolicy {
         let dir = checkpoint::model_dir(path)?;
         let device = Device::flex();
         let net = checkpoint::load(&dir, &device)?;
-        let value = checkpoint::load_processor(&dir)?;
-        let processor: Processor = serde_json::from_value(value).map_err(|e| ModelError::File {
-            path: dir.join(checkpoint::PROCESSOR).display().to_string(),
-            message: e.to_string(),
-        })?;
+        let processor = checkpoint::processor(&dir)?;
         Ok(Self::new(net, processor, slots, execution, device))
     }
 

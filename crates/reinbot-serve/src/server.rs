@@ -102,8 +102,7 @@ impl Server {
         let dir = checkpoint::model_dir(model)?;
         let device = Device::flex();
         let net = checkpoint::load(&dir, &device)?;
-        let processor: Processor = serde_json::from_value(checkpoint::load_processor(&dir)?)
-            .map_err(|e| ServeError::Load(format!("{}: processor.json: {e}", dir.display())))?;
+        let processor = checkpoint::processor(&dir)?;
         Self::with_policy(addr, net, processor, cfg)
     }
 

@@ -56,3 +56,28 @@ fn the_real_openpi_client_gets_actions_and_sigint_stops_the_server() {
     assert!(status.success(), "exit status {status}");
     assert!(lines.any(|l| l.is_ok_and(|l| l.contains("stopped"))));
 }
+
+#[test]
+fn a_checkpoint_without_an_embodiment_is_refused_with_what_to_do() {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("model");
+    tiny_checkpoint(&model);
+    let path = model.join(checkpoint::PROCESSOR);
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    v.as_object_mut().unwrap().remove("embodiment").unwrap();
+    std::fs::write(&path, v.to_string()).unwrap();
+    let out = common::reinbot(&[
+        "serve",
+        "--checkpoint",
+        model.to_str().unwrap(),
+        "--port",
+        "0",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("processor.json") && err.contains("no `embodiment`"),
+        "{err}"
+    );
+}
