@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The Meta-World round trip: collect (Meta-World's scripted experts under action noise) →
-# reinbot reward → reinbot train (ReinboT and GR-1) → reinbot serve → evaluate over the openpi
-# protocol. Prints each policy's success rates and writes OUT/table.md.
+# The Meta-World round trip in Meta-World's own conventions: collect (its scripted experts under
+# action noise, the `corner` camera, written by lerobot's writer) → reinbot reward → reinbot
+# train (ReinboT and GR-1) → reinbot serve → evaluate over the openpi protocol on held-out
+# placements. Prints each policy's success rates and writes OUT/table.md.
 #
 #   bash clients/metaworld/run.sh            # defaults below
 #   STEPS=600 EPISODES=5 bash clients/metaworld/run.sh
@@ -10,13 +11,16 @@ cd "$(dirname "$0")/../.."
 
 OUT=${OUT:-runs/metaworld}
 VENV=${VENV:-target/metaworld-venv}
-TASKS=${TASKS:-reach-v3,button-press-v3,drawer-open-v3}
-EPISODES=${EPISODES:-10}       # per task and noise level when collecting
-NOISE=${NOISE:-0,0.1,0.3}
+LEROBOT_VENV=${LEROBOT_VENV:-target/lerobot-venv}
+PYTHON312=${PYTHON312:-python3.12}   # lerobot 0.6 needs Python >= 3.12
+CAMERA=${CAMERA:-corner}       # or none: state only
+TASKS=${TASKS:-drawer-close-v3,button-press-topdown-v3,reach-v3}
+EPISODES=${EPISODES:-12}       # per task and noise level when collecting
+NOISE=${NOISE:-0,0.1}
 PRESET=${PRESET:-tiny}
 STEPS=${STEPS:-3000}
 BATCH=${BATCH:-16}
-EVAL_EPISODES=${EVAL_EPISODES:-20}
+EVAL_EPISODES=${EVAL_EPISODES:-10}
 SEED=${SEED:-0}
 PORT=${PORT:-8765}
 
@@ -24,13 +28,18 @@ if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
   "$VENV/bin/pip" install --quiet -r clients/metaworld/requirements.txt
 fi
+if [ ! -x "$LEROBOT_VENV/bin/python" ]; then
+  "$PYTHON312" -m venv "$LEROBOT_VENV"
+  "$LEROBOT_VENV/bin/pip" install --quiet "lerobot[dataset]==0.6.1"
+fi
 PY="$VENV/bin/python"
-cargo build --release -q -p reinbot
+cargo build --release -q -p reinbot --features reinbot/rerun
 R=target/release/reinbot
 
 "$PY" clients/metaworld/bridge.py collect --out "$OUT/data" --tasks "$TASKS" \
+  --writer-python "$LEROBOT_VENV/bin/python" --camera "$CAMERA" \
   --episodes "$EPISODES" --noise "$NOISE" --seed "$SEED"
-"$R" dataset info "$OUT/data"
+"$R" dataset inspect "$OUT/data"
 "$R" reward "$OUT/data" --config clients/metaworld/reward.toml --summary
 
 {
@@ -43,7 +52,7 @@ for variant in reinbot gr1; do
   "$R" serve --checkpoint "$OUT/$variant" --host 127.0.0.1 --port "$PORT" &
   server=$!
   trap 'kill $server 2>/dev/null || true' EXIT
-  "$PY" clients/metaworld/bridge.py evaluate --port "$PORT" --tasks "$TASKS" \
+  "$PY" clients/metaworld/bridge.py evaluate --port "$PORT" --tasks "$TASKS" --camera "$CAMERA" \
     --episodes "$EVAL_EPISODES" --seed "$SEED" --out "$OUT/$variant/metaworld.json"
   kill -INT "$server"; wait "$server" || true
   "$PY" - "$OUT/$variant/metaworld.json" "$variant" "$TASKS" >> "$OUT/table.md" <<'PYEOF'

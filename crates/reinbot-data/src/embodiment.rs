@@ -274,7 +274,7 @@ pub fn infer(ds: &LeRobotDataset) -> Result<(Embodiment, Vec<Note>), DataError> 
         value: format!("{} (closed = {})", action_ch.open, action_ch.closed),
         why: match corr {
             Some(c) => format!("the command correlates {c:+.2} with the next gripper state"),
-            None => "assumed to move the state the same way: the episodes do not show it".into(),
+            None => "assumed to move the state the same way: the episodes do not show it (|correlation| < 0.1)".into(),
         },
     });
     let state_arm: Vec<usize> = (0..state_dim).filter(|&i| i != gs).collect();
@@ -407,11 +407,14 @@ fn kind_of(s: &FeatureStats, i: usize) -> (GripperKind, f32, f32, String) {
     (kind, lo as f32, hi as f32, why)
 }
 
-/// Correlation of the gripper command at t with the gripper state at t + 1, over up to 20
-/// episodes (None where either does not vary).
+/// Correlation of the gripper command at t with the gripper state at t + 1, over up to 40
+/// episodes spread over the dataset (None where either does not vary or it is under 0.1).
 fn command_response(ds: &LeRobotDataset, gs: usize, ga: usize) -> Result<Option<f64>, DataError> {
     let (mut xs, mut ys) = (Vec::new(), Vec::new());
-    for i in 0..ds.num_episodes().min(20) {
+    // Spread over the dataset: the first episodes are often one task, whose gripper may idle.
+    let n_eps = ds.num_episodes();
+    let picked = n_eps.min(40);
+    for i in (0..picked).map(|k| k * n_eps / picked) {
         let ep = ds.read_episode_features(i, &|k| k == STATE || k == ACTION)?;
         let (Some((sd, s)), Some((ad, a))) = (ep.f32(STATE), ep.f32(ACTION)) else {
             continue;
@@ -430,7 +433,9 @@ fn command_response(ds: &LeRobotDataset, gs: usize, ga: usize) -> Result<Option<
     let cov: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
     let vx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
     let vy: f64 = ys.iter().map(|y| (y - my).powi(2)).sum();
-    Ok((vx > 1e-12 && vy > 1e-12).then(|| cov / (vx * vy).sqrt()))
+    let corr = (vx > 1e-12 && vy > 1e-12).then(|| cov / (vx * vy).sqrt());
+    // A correlation this weak says nothing about the sign.
+    Ok(corr.filter(|c| c.abs() >= 0.1))
 }
 
 /// The state values whose motion marks sub-goals: those named `joint…` (a contiguous run),

@@ -9,15 +9,7 @@ mod common;
 
 use std::process::Command;
 
-use common::{ok, reinbot};
-
-fn text(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use common::{ok, reinbot, text};
 
 #[test]
 fn a_lerobot_written_dataset_trains_serves_and_acts_in_its_own_conventions() {

@@ -1,14 +1,22 @@
-//! The Meta-World round trip at small size, with the real `metaworld` and `openpi-client` from
-//! PyPI (installed into target/metaworld-venv on first use): the bridge collects a mixed-quality
-//! state-only LeRobot v3 dataset, reinbot rewards it and trains a tiny ReinboT on it, `reinbot
-//! serve` serves it and the bridge evaluates it on held-out object placements.
+//! Native Meta-World with a camera, learnt: the bridge records Meta-World's scripted experts
+//! (clean and sloppy) in Meta-World's own conventions, through lerobot 0.6.1's writer, with the
+//! `corner` camera as AV1 video; reinbot rewards it and trains a tiny ReinboT on state, camera
+//! and language; `reinbot serve` serves it and the bridge drives Meta-World on held-out object
+//! placements with native observations and actions, nothing converted. The real `metaworld`,
+//! `lerobot` and `openpi-client` come from PyPI (venvs under target/ on first use).
 
 mod common;
 
 use std::path::PathBuf;
 use std::process::Command;
 
-use common::{ok, reinbot};
+use common::{ok, reinbot, text};
+
+/// Clean and noisy demonstrations per task: `EPISODES` at each noise level.
+const EPISODES: &str = "12";
+const NOISE: &str = "0,0.1";
+const STEPS: &str = "3000";
+const EVAL_EPISODES: &str = "10";
 
 fn metaworld_python() -> PathBuf {
     let requirements = common::repo().join("clients/metaworld/requirements.txt");
@@ -16,8 +24,9 @@ fn metaworld_python() -> PathBuf {
 }
 
 #[test]
-fn collect_reward_train_serve_and_evaluate_on_metaworld() {
+fn native_metaworld_with_a_camera_learns_on_held_out_placements() {
     let python = metaworld_python();
+    let lerobot = common::python312_venv("lerobot-venv", &["lerobot[dataset]==0.6.1"]);
     let bridge = common::repo().join("clients/metaworld/bridge.py");
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
@@ -25,30 +34,33 @@ fn collect_reward_train_serve_and_evaluate_on_metaworld() {
     let collect = ok(
         Command::new(&python)
             .arg(&bridge)
-            .args(["collect", "--out", data_s, "--episodes", "4"])
-            .args(["--noise", "0,0.3", "--seed", "1"])
+            .args(["collect", "--out", data_s, "--writer-python"])
+            .arg(&lerobot)
+            .args(["--episodes", EPISODES, "--noise", NOISE, "--seed", "1"])
             .output()
             .unwrap(),
         "bridge collect",
     );
-    assert!(String::from_utf8_lossy(&collect.stdout).contains("wrote"));
+    assert!(text(&collect).contains("wrote"), "{}", text(&collect));
 
-    // reinbot reads the bridge's LeRobot v3 dataset as it is.
-    let info = ok(
-        reinbot(&["dataset", "info", data_s, "--json"]),
-        "dataset info",
-    );
-    let info: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
-    assert_eq!(info["episodes"], 24, "{info}");
-
+    // What lerobot wrote is read in Meta-World's conventions: the grip command's +1 closes.
+    let shown = text(&ok(reinbot(&["dataset", "inspect", data_s]), "inspect"));
+    for want in [
+        "observation.images.corner        video    [84, 84, 3]",
+        "gripper.state.index = 3  (the state value named `gripper_opening`)",
+        "gripper.action.kind = continuous",
+        "(closed = 1)",
+        "subgoal_joints = [0, 3]",
+    ] {
+        assert!(shown.contains(want), "`{want}` not in\n{shown}");
+    }
     let reward_toml = common::repo().join("clients/metaworld/reward.toml");
     ok(
         reinbot(&["reward", data_s, "--config", reward_toml.to_str().unwrap()]),
         "reward",
     );
-    // The network fits the data: no cameras, the gripper found by its name (not `prev_gripper`).
+
     let run = tmp.path().join("run");
-    let run_s = run.to_str().unwrap();
     let train = [
         "train",
         "--dataset",
@@ -56,41 +68,30 @@ fn collect_reward_train_serve_and_evaluate_on_metaworld() {
         "--preset",
         "tiny",
         "--out",
-        run_s,
+        run.to_str().unwrap(),
+        "--steps",
+        STEPS,
+        "--batch",
+        "16",
+        "--seed",
+        "1",
     ];
-    let dry = ok(
-        reinbot(
-            &[
-                &train[..],
-                &["--steps", "1500", "--batch", "16", "--dry-run"],
-            ]
-            .concat(),
-        ),
+    let dry = text(&ok(
+        reinbot(&[&train[..], &["--dry-run"]].concat()),
         "train --dry-run",
+    ));
+    assert!(
+        dry.contains("[[model.cameras]]\nkey = \"observation.images.corner\""),
+        "the camera is not in use:\n{dry}"
     );
-    let dry = String::from_utf8_lossy(&dry.stdout);
-    for line in ["cameras = []", "[embodiment.gripper.state]\nindex = 3"] {
-        assert!(dry.contains(line), "{line} not in\n{dry}");
-    }
-    ok(
-        reinbot(&[&train[..], &["--steps", "1500", "--batch", "16"]].concat()),
-        "train",
-    );
+    ok(reinbot(&train), "train");
 
     let (mut server, port, _stderr) = common::serve(&run);
     let report = tmp.path().join("report.json");
     let eval = Command::new(&python)
         .arg(&bridge)
-        .args([
-            "evaluate",
-            "--port",
-            &port,
-            "--episodes",
-            "5",
-            "--seed",
-            "1",
-        ])
-        .arg("--out")
+        .args(["evaluate", "--port", &port, "--episodes", EVAL_EPISODES])
+        .args(["--seed", "1", "--out"])
         .arg(&report)
         .output()
         .unwrap();
@@ -102,14 +103,11 @@ fn collect_reward_train_serve_and_evaluate_on_metaworld() {
     let tasks = r["tasks"].as_object().unwrap();
     assert_eq!(tasks.len(), 3, "{r}");
     for (name, t) in tasks {
-        assert_eq!(t["episodes"], 5, "{name}: {t}");
-        let rate = t["success_rate"].as_f64().unwrap();
-        assert!((0.0..=1.0).contains(&rate), "{name}: {t}");
+        eprintln!(
+            "{name}: {}/{} on held-out placements",
+            t["successes"], t["episodes"]
+        );
     }
-    // Pressing the button is the easiest of the three; the trained policy does it (a
-    // network that learned nothing does not reach the button).
-    assert!(
-        r["tasks"]["button-press-v3"]["successes"].as_u64().unwrap() >= 1,
-        "{r}"
-    );
+    let mean = r["mean_success_rate"].as_f64().unwrap();
+    assert!(mean >= 0.6, "mean success {mean} below 0.6: {r}");
 }

@@ -83,6 +83,15 @@ pub fn reinbot(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// What a command printed: its stdout, then its stderr.
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
 /// `o`, after asserting that `what` succeeded (its stdout and stderr shown if not).
 pub fn ok(o: Output, what: &str) -> Output {
     assert!(
