@@ -13,6 +13,9 @@ use common::{ok, reinbot, text};
 
 #[test]
 fn a_lerobot_written_dataset_trains_serves_and_acts_in_its_own_conventions() {
+    if !common::have_or_skip("ffmpeg", reinbot_data::video::ffmpeg_available()) {
+        return;
+    }
     let lerobot = common::python312_venv("lerobot-venv", &["lerobot[dataset]==0.6.1"]);
     let openpi = common::python_venv(
         "openpi-venv",

@@ -23,9 +23,28 @@ fn metaworld_python() -> PathBuf {
     common::python_venv("metaworld-venv", &["-r", requirements.to_str().unwrap()])
 }
 
+/// Whether MuJoCo can render offscreen through EGL here (Mesa's libEGL and its software
+/// rasteriser where there is no GPU).
+fn egl_renders(python: &std::path::Path) -> bool {
+    Command::new(python)
+        .env("MUJOCO_GL", "egl")
+        .args([
+            "-c",
+            "import mujoco; c = mujoco.GLContext(8, 8); c.make_current(); c.free()",
+        ])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
 #[test]
 fn native_metaworld_with_a_camera_learns_on_held_out_placements() {
+    if !common::have_or_skip("ffmpeg", reinbot_data::video::ffmpeg_available()) {
+        return;
+    }
     let python = metaworld_python();
+    if !common::have_or_skip("EGL (libegl1, libegl-mesa0)", egl_renders(&python)) {
+        return;
+    }
     let lerobot = common::python312_venv("lerobot-venv", &["lerobot[dataset]==0.6.1"]);
     let bridge = common::repo().join("clients/metaworld/bridge.py");
     let tmp = tempfile::tempdir().unwrap();

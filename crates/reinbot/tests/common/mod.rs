@@ -83,6 +83,16 @@ pub fn reinbot(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// Whether a system program the test needs is there; outside CI a test skips without it, on
+/// CI (which installs it, `.ci/run`) its absence is a failure.
+pub fn have_or_skip(what: &str, there: bool) -> bool {
+    if !there {
+        assert!(std::env::var_os("CI").is_none(), "{what} is missing on CI");
+        eprintln!("skipping: {what} is not installed (.ci/run says how to install it)");
+    }
+    there
+}
+
 /// What a command printed: its stdout, then its stderr.
 pub fn text(o: &Output) -> String {
     format!(
