@@ -168,7 +168,7 @@ fn reference_subgoals_are_not_earned_by_failures_and_make_the_papers_return_rank
     );
 }
 
-/// The README's controls read `configs/reward_ranked_over12.toml` and
+/// The reward study's controls (docs/DESIGN.md §2) read `configs/reward_ranked_over12.toml` and
 /// `configs/reward_ranked_completion5.toml` as `ranked` rescaled; a drifted file would make their
 /// rows measure something else.
 #[test]
