@@ -18,12 +18,7 @@ const CAMERA: &str = "observation.images.corner";
 
 /// What `what` printed, after asserting that it succeeded.
 fn ok(out: std::process::Output, what: &str) -> String {
-    let out = common::ok(out, what);
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
+    common::text(&common::ok(out, what))
 }
 
 /// Episodes of a Meta-World-like robot: the grip command moves the gripper opening the

@@ -449,12 +449,12 @@ impl LeRobotDataset {
                 }
             }
         }
-        Ok(self
-            .episodes
-            .iter()
-            .map(|e| last.get(&(e.index as i64)).copied().unwrap_or(false))
-            .collect::<Vec<_>>()
-            .into())
+        Ok(Some(
+            self.episodes
+                .iter()
+                .map(|e| last.get(&(e.index as i64)).copied().unwrap_or(false))
+                .collect(),
+        ))
     }
 
     /// Reads episode `i` (by position) with every feature.
