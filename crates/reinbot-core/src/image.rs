@@ -221,15 +221,15 @@ pub fn fit_to(image: &Image, [height, width]: [usize; 2], fit: crate::CameraFit)
                     total += wgt;
                     if let (Some(sx), Some(sy)) = (sx, sy) {
                         let i = (sy * w + sx) * 3;
-                        for c in 0..3 {
-                            acc[c] += wgt * image.data[i + c] as f64;
+                        for (a, &v) in acc.iter_mut().zip(&image.data[i..i + 3]) {
+                            *a += wgt * v as f64;
                         }
                     }
                 }
             }
             let o = (oy * width + ox) * 3;
-            for c in 0..3 {
-                out.data[o + c] = (acc[c] / total.max(1e-12)).round().clamp(0.0, 255.0) as u8;
+            for (px, a) in out.data[o..o + 3].iter_mut().zip(acc) {
+                *px = (a / total.max(1e-12)).round().clamp(0.0, 255.0) as u8;
             }
         }
     }

@@ -39,9 +39,9 @@ impl Canvas {
             return;
         }
         let i = ((y as u32 * self.img.width + x as u32) * 3) as usize;
-        for k in 0..3 {
-            let old = self.img.data[i + k] as f32;
-            self.img.data[i + k] = (old + (c[k] as f32 - old) * a.clamp(0.0, 1.0)).round() as u8;
+        for (px, &ck) in self.img.data[i..i + 3].iter_mut().zip(c.iter()) {
+            let old = *px as f32;
+            *px = (old + (ck as f32 - old) * a.clamp(0.0, 1.0)).round() as u8;
         }
     }
 

@@ -2,6 +2,8 @@
 //! command line use, the full list (for error messages and `--help`), parsing that refuses an
 //! unknown name by listing the valid ones, serde and (with the `clap` feature) `ValueEnum`.
 
+#![allow(clippy::derivable_impls)] // The enums come from `vocabulary!`, which takes no `#[default]`.
+
 use std::fmt;
 use std::str::FromStr;
 
@@ -199,12 +201,8 @@ vocabulary! {
 }
 
 impl Default for RtgScale {
-    /// The paper's scale. Measured on `reinbot bench two-mode` (its former 16 / 16 split; tiny,
-    /// 1500 steps, seeds 0, 1, 2, 40 episodes each): with raw targets ReinboT (dense, full,
-    /// value) succeeds 1.00 / 1.00 / 1.00 and the paper's `hidden` conditioning 0.62 / 1.00 /
-    /// 1.00, where targets divided by the dataset's largest return gave 1.00 / 1.00 / 0.30 and
-    /// 0.45 / 0.50 / 1.00: a return the decoder reads in its own units tells the modes apart.
-    /// The RTG head still fits (held-out R² 0.88 raw, 0.97 normalised).
+    /// The paper's scale: a return in its own units lets the action decoder tell the modes
+    /// apart (measured in docs/model.md, point 4).
     fn default() -> Self {
         RtgScale::Raw
     }
@@ -229,7 +227,7 @@ vocabulary! {
 }
 
 vocabulary! {
-    /// What the action decoder is conditioned on besides the [ACTION] token.
+    /// What the action decoder is conditioned on besides the \[ACTION\] token.
     "RTG conditioning", pub enum RtgConditioning {
         Hidden = "hidden": "the RTG decoder's hidden layer (the paper)",
         Value = "value": "also an embedding of the return-to-go: the true one in training, the predicted one when acting (ours)",

@@ -645,6 +645,7 @@ impl Recorder {
 
 /// A recorded single-task run as an episode: one of the task's training instructions (kept
 /// only if the recipe annotates `source`) and the run's outcome and sub-goals.
+#[allow(clippy::too_many_arguments)] // One call site; a struct of these would be read once.
 fn task_episode(
     recipe: &Recipe,
     rec: &Recorder,

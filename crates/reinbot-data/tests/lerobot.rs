@@ -211,7 +211,7 @@ fn generated_episode(i: usize, len: usize) -> Episode {
             "open_drawer".into()
         },
         noise: 0.05 * i as f32,
-        success: i % 2 == 0,
+        success: i.is_multiple_of(2),
         subgoals: vec![3, 7, len as u32 - 1],
         scene: [reinbot_core::SceneName::A, reinbot_core::SceneName::D][i % 2],
     };

@@ -285,14 +285,14 @@ pub fn evaluate_recorded(
         // Record frames for the GIFs.
         for (i, &s) in active.iter().enumerate() {
             let r = running[s].as_mut().expect("active");
-            if r.chain < cfg.gifs && r.steps % 2 == 0 {
-                if let Some(img) = obs[i]
+            if r.chain < cfg.gifs
+                && r.steps.is_multiple_of(2)
+                && let Some(img) = obs[i]
                     .rgb_static
                     .clone()
                     .or_else(|| Some(envs[s].render()[0].clone()))
-                {
-                    r.frames.push(img);
-                }
+            {
+                r.frames.push(img);
             }
         }
         let mut per_slot: Vec<Option<[f32; crate::policy::ACTION_DIM]>> = vec![None; n_envs];

@@ -8,8 +8,8 @@ use burn::tensor::module::attention;
 use burn::tensor::ops::AttentionModuleOptions;
 
 use crate::attention_kernel::{self, AttentionOperands, OwnKeys};
-use crate::parallel::{on_row_halves, token_rows};
 use crate::random::dropout;
+use crate::rows::{on_row_halves, token_rows};
 
 /// The masks of [`Attention::forward_split`], true where attention is blocked.
 #[derive(Debug, Clone)]

@@ -46,7 +46,7 @@ pub struct OwnKeys<'a> {
 }
 
 /// `softmax(scale · q kᵀ, masked) v` per head; returns [batch, nq, heads · head_dim].
-pub fn attention(ops: &AttentionOperands) -> Vec<f32> {
+pub fn attention(ops: &AttentionOperands<'_>) -> Vec<f32> {
     let (b, h, d) = (ops.batch, ops.heads, ops.head_dim);
     let width = h * d;
     assert_eq!(ops.queries.len(), b * ops.nq * width, "queries' length");
@@ -107,7 +107,7 @@ struct KeySpans {
 }
 
 impl KeySpans {
-    fn of(ops: &AttentionOperands) -> Self {
+    fn of(ops: &AttentionOperands<'_>) -> Self {
         let (nq, nk) = (ops.nq, ops.nk);
         let blocks = nq.div_ceil(ROW_BLOCK);
         if nk == 0 {
@@ -157,7 +157,7 @@ struct Scratch {
 
 /// Head `hi` of batch row `bi` into `out` [nq, head_dim], a block of queries at a time.
 fn one_head(
-    ops: &AttentionOperands,
+    ops: &AttentionOperands<'_>,
     spans: &KeySpans,
     bi: usize,
     hi: usize,
@@ -378,7 +378,7 @@ fn exp(x: f32) -> f32 {
     let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
         + 1.666_666_5e-1)
         * r
-        + 5.000_000_1e-1;
+        + 5e-1;
     let e_r = p * r * r + r + 1.0;
     let n = t.to_bits() as i32 - ROUND.to_bits() as i32;
     e_r * f32::from_bits(((n + 127) as u32) << 23)
@@ -401,7 +401,7 @@ mod tests {
     }
 
     /// The definition, one score at a time in f64.
-    fn reference(ops: &AttentionOperands) -> Vec<f32> {
+    fn reference(ops: &AttentionOperands<'_>) -> Vec<f32> {
         let (b, h, d, nq, nk) = (ops.batch, ops.heads, ops.head_dim, ops.nq, ops.nk);
         let w = h * d;
         let mut out = vec![0.0f32; b * nq * w];

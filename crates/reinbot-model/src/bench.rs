@@ -24,7 +24,7 @@ pub struct ModelBench {
     pub batch: usize,
     /// Frozen ViT: training read cached ViT features instead of images.
     pub train_on_cached_features: bool,
-    /// Data-parallel shards of the timed training step ([`crate::parallel`]).
+    /// Data-parallel shards of the timed training step ([`crate::StepPlan`]).
     pub shards: usize,
     /// Windows per forward pass within a shard (None: the shard's whole part).
     pub micro_batch: Option<usize>,

@@ -7,8 +7,8 @@ use burn::tensor::activation::{gelu, relu};
 use serde::{Deserialize, Serialize};
 
 use crate::attention::{Attention, AttentionConfig, SplitMasks};
-use crate::parallel::{on_row_halves, token_rows};
 use crate::random::dropout;
+use crate::rows::{on_row_halves, token_rows};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Activation {

@@ -192,7 +192,7 @@ pub fn run_checkpoints(run: &Path) -> Vec<(usize, PathBuf)> {
             e.path().join(RUN_STATE).exists().then(|| (step, e.path()))
         })
         .collect();
-    out.sort_by(|a, b| b.0.cmp(&a.0));
+    out.sort_by_key(|e| std::cmp::Reverse(e.0));
     out
 }
 

@@ -1,5 +1,5 @@
 //! Model configuration. Every size and loss weight is a field, so a TOML file can override any
-//! of them; the named presets (`tiny`, `small`, `paper`) are in [`crate::presets`].
+//! of them; the named presets (`tiny`, `small`, `paper`) are in [`crate::PresetSpec`].
 
 pub use reinbot_core::{Preset, RtgConditioning};
 use serde::{Deserialize, Serialize};
@@ -92,7 +92,7 @@ pub struct EmbodimentConfig {
     pub scene_dim: Option<usize>,
 }
 
-/// The RTG decoder P_φ (GR-MG's progress decoder): blocks over the [RTG] outputs, a head to the
+/// The RTG decoder P_φ (GR-MG's progress decoder): blocks over the \[RTG\] outputs, a head to the
 /// RTG vector; its last hidden layer conditions the action decoder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -115,7 +115,7 @@ pub struct RtgConfig {
     /// decoder learns of the return (**ours**).
     #[serde(default = "yes")]
     pub hidden_to_actions: bool,
-    /// The RTG decoder reads the backbone's [RTG] output without sending its gradient back
+    /// The RTG decoder reads the backbone's \[RTG\] output without sending its gradient back
     /// (**ours**; the paper: off): the return is estimated from a representation the action
     /// loss alone shapes. Measured on a policy's rollouts, the RTG loss through the backbone
     /// cost the actions about 0.35 average length.
@@ -171,7 +171,7 @@ pub struct CvaeConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ImageDecoderConfig {
-    /// [IMAGE] query tokens per camera.
+    /// \[IMAGE\] query tokens per camera.
     pub queries: usize,
     pub width: usize,
     pub layers: usize,
@@ -250,14 +250,14 @@ pub struct ModelConfig {
     /// The RTG branch; `None` is GR-1 ("w/o ReturnToGo").
     pub rtg: Option<RtgConfig>,
     pub cvae: CvaeConfig,
-    /// The future-image decoder; `None` drops it and its [IMAGE] queries.
+    /// The future-image decoder; `None` drops it and its \[IMAGE\] queries.
     pub image_decoder: Option<ImageDecoderConfig>,
     #[serde(default)]
     pub loss: LossConfig,
 }
 
 impl ModelConfig {
-    /// The named preset's network (see [`crate::presets`]).
+    /// The named preset's network (see [`crate::PresetSpec`]).
     pub fn for_preset(preset: Preset) -> Self {
         crate::presets::PresetSpec::of(preset).model
     }
@@ -364,7 +364,7 @@ impl ModelConfig {
             })
         };
         let divides = |field: &str, width: usize, heads: usize| {
-            if width == 0 || heads == 0 || width % heads != 0 {
+            if width == 0 || heads == 0 || !width.is_multiple_of(heads) {
                 bad(
                     field,
                     format!("width {width} must be a positive multiple of heads {heads}"),
@@ -400,7 +400,7 @@ impl ModelConfig {
         }
         // A config comes from a file: its sizes are bounded before `init` allocates them.
         let weights = self.weight_bound();
-        if !(weights <= MAX_WEIGHTS) {
+        if weights.is_nan() || weights > MAX_WEIGHTS {
             return bad(
                 "backbone / vision / text sizes",
                 format!(

@@ -8,7 +8,7 @@ use burn::prelude::*;
 
 use crate::block::{Activation, BlockConfig, Stack};
 use crate::config::CvaeConfig;
-use crate::vision::normal_param;
+use crate::random::normal_param;
 
 /// The chunk's arm actions [n, k, arm] and gripper states [n, k] (1 open, 0 closed), with
 /// `present` [n, k] false past the end of an episode.

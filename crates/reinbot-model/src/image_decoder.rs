@@ -1,4 +1,4 @@
-//! GR-1's MAE-style future-image decoder P_ν: the [IMAGE] outputs of a camera, followed by one
+//! GR-1's MAE-style future-image decoder P_ν: the \[IMAGE\] outputs of a camera, followed by one
 //! mask token per patch carrying fixed 2-D sin-cos positions, through a few blocks; the mask
 //! tokens' outputs become the patch pixels of the frame Δ steps ahead.
 
@@ -8,7 +8,7 @@ use burn::prelude::*;
 
 use crate::block::{Activation, BlockConfig, Stack};
 use crate::config::{CameraConfig, ImageDecoderConfig};
-use crate::vision::normal_param;
+use crate::random::normal_param;
 
 /// MAE's fixed 2-D sin-cos table: `[gh·gw, width]`, half the width for rows, half for columns.
 pub fn sincos_2d(gh: usize, gw: usize, width: usize) -> Vec<f32> {
@@ -64,7 +64,7 @@ impl ImageDecoder {
         }
     }
 
-    /// `image_tokens`: one camera's [IMAGE] outputs [n, queries, hidden] → predicted patches
+    /// `image_tokens`: one camera's \[IMAGE\] outputs [n, queries, hidden] → predicted patches
     /// [n, patches, patch·patch·3] (per-patch normalised pixels).
     pub fn forward(&self, image_tokens: Tensor<3>, camera: usize) -> Tensor<3> {
         let n = image_tokens.dims()[0];

@@ -1,9 +1,9 @@
 //! GR-1's token layout (docs/DESIGN.md §3) and the attention mask over it.
 //!
 //! Per timestep: language (1), state (1), [scene (1)], for each camera its resampled patch
-//! tokens then its CLS token, then the query tokens [RTG], [ACTION] and [IMAGE] × n per camera.
+//! tokens then its CLS token, then the query tokens \[RTG\], \[ACTION\] and \[IMAGE\] × n per camera.
 //! Attention is causal over the flattened sequence, and no token attends to a query token but
-//! the query itself: queries read the past, nothing reads them, so inference can drop [IMAGE]
+//! the query itself: queries read the past, nothing reads them, so inference can drop \[IMAGE\]
 //! queries and nothing else changes.
 
 /// What one token of a timestep is.
@@ -60,7 +60,7 @@ impl TokenLayout {
         Self { slots }
     }
 
-    /// The layout inference uses: no [IMAGE] queries (nothing reads them).
+    /// The layout inference uses: no \[IMAGE\] queries (nothing reads them).
     pub fn without_image_queries(&self) -> Self {
         Self {
             slots: self

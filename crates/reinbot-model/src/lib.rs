@@ -4,41 +4,52 @@
 //! token layout and attention mask, the encoders (learned or pretrained text, ViT + perceiver
 //! resampler, GR-1's state encoder), the GPT backbone, the RTG decoder, the CVAE action
 //! decoder, the future-image decoder, the loss, checkpoints, and MiniLM for real pretrained
-//! text features, and the network at test time ([`policy`]).
+//! text features, and the network at test time ([`NetworkPolicy`]).
+//!
+//! Layers (`attention`, `block`, `rows`, `random`) sit below the parts of the network (`vision`,
+//! `text`, `backbone`, heads), which sit below [`ReinboT`] (`model`), below the loss, the batch
+//! and the data-parallel step (`parallel`). The modules are private: what a user needs is
+//! re-exported here; [`config`], [`checkpoint`], [`minilm`] and [`bench`](mod@bench) are public as a whole.
 
-pub mod allocator;
-pub mod attention;
-pub mod attention_kernel;
-pub mod backbone;
-pub mod batch;
+mod allocator;
+mod attention;
+mod attention_kernel;
+mod backbone;
+mod batch;
 pub mod bench;
-pub mod block;
+mod block;
 pub mod checkpoint;
 pub mod config;
-pub mod cvae;
-pub mod image_decoder;
-pub mod layout;
-pub mod loss;
+mod cvae;
+mod image_decoder;
+mod layout;
+mod loss;
 pub mod minilm;
-pub mod model;
-pub mod parallel;
-pub mod policy;
-pub mod presets;
-pub mod proprio;
-pub mod random;
-pub mod rtg_decoder;
-pub mod summary;
-pub mod text;
-pub mod vision;
+mod model;
+mod parallel;
+mod policy;
+mod presets;
+mod proprio;
+mod random;
+mod rows;
+mod rtg_decoder;
+mod summary;
+mod text;
+mod vision;
 
+pub use allocator::keep_tensor_buffers;
 pub use backbone::Backbone;
 pub use batch::{FrameInput, TrainBatch, synthetic_batch};
 pub use config::{BackboneConfig, ModelConfig};
+pub use cvae::ActionChunk;
 pub use layout::{Slot, TokenLayout};
+pub use loss::{Losses, Targets};
 pub use model::{Act, Observations, ReinboT, TrainOutput};
+pub use parallel::{StepGradients, StepPlan, act_in_shards, loss_and_gradients};
 pub use policy::{NetworkPolicy, Plan};
 pub use presets::{PresetSpec, TrainingDefaults};
 pub use reinbot_core::Preset;
+pub use text::{LanguageInput, PAD as PAD_WORD, START as START_WORD, hash_words, words_batch};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {

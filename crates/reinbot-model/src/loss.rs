@@ -75,7 +75,7 @@ impl Denominators {
     }
 }
 
-/// The total and each term, as scalars [1].
+/// The total and each term, as scalars `[1]`.
 #[derive(Debug, Clone)]
 pub struct Losses {
     pub total: Tensor<1>,
@@ -206,16 +206,6 @@ pub fn normalise_patches(patches: Tensor<3>) -> Tensor<3> {
 /// Σ x·mask / max(count, 1): `masked_mean` with the count given.
 fn masked_sum_over<const D: usize>(x: Tensor<D>, mask: Tensor<D>, count: f64) -> Tensor<1> {
     (x * mask).sum() / count.max(1.0)
-}
-
-/// The total loss and its terms.
-pub fn reinbot_loss(
-    cfg: &ModelConfig,
-    loss: &LossConfig,
-    out: &TrainOutput,
-    y: &Targets,
-) -> Losses {
-    reinbot_loss_over(cfg, loss, out, y, &Denominators::of(y))
 }
 
 /// The total loss and its terms, each sum divided by `den` (the whole batch's counts when `y`

@@ -1,13 +1,13 @@
 //! The ReinboT network (paper Fig. 2, docs/DESIGN.md §3), top to bottom:
 //!
 //! 1. language, state, scene and per-camera image tokens for each of the last `history` steps;
-//! 2. query tokens [RTG], [ACTION], [IMAGE]×n appended to every step;
+//! 2. query tokens \[RTG\], \[ACTION\], \[IMAGE\]×n appended to every step;
 //! 3. the GPT backbone (causal; nothing reads a query);
-//! 4. heads: the RTG decoder on [RTG], the CVAE action decoder on [ACTION] ⊕ ĝ_hidden, the
-//!    future-image decoder on [IMAGE].
+//! 4. heads: the RTG decoder on \[RTG\], the CVAE action decoder on \[ACTION\] ⊕ ĝ_hidden, the
+//!    future-image decoder on \[IMAGE\].
 //!
 //! Training runs every head at every step; [`ReinboT::act`] (Alg. 1) runs the backbone without
-//! [IMAGE] queries and the heads at the newest step only, with z = 0 and no RTG input.
+//! \[IMAGE\] queries and the heads at the newest step only, with z = 0 and no RTG input.
 
 use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
@@ -20,9 +20,10 @@ use crate::cvae::{ActionChunk, ActionDecoder, ActionPrediction};
 use crate::image_decoder::ImageDecoder;
 use crate::layout::{Slot, TokenLayout};
 use crate::proprio::StateEncoder;
+use crate::random::normal_param;
 use crate::rtg_decoder::{RtgDecoder, RtgPrediction};
 use crate::text::{LanguageInput, TextEncoder};
-use crate::vision::{VisionEncoder, normal_param};
+use crate::vision::VisionEncoder;
 use reinbot_core::RtgConditioning;
 
 /// One batch of observation windows. The newest step is the last; steps before an episode's
@@ -72,7 +73,7 @@ pub struct ReinboT {
     pub state: StateEncoder,
     pub scene: Option<Linear>,
     pub vision: VisionEncoder,
-    /// The learned query tokens, each [1, 1, n, hidden]: [RTG], [ACTION], [IMAGE]×n per camera.
+    /// The learned query tokens, each [1, 1, n, hidden]: \[RTG\], \[ACTION\], \[IMAGE\]×n per camera.
     rtg_query: Option<Param<Tensor<4>>>,
     action_query: Param<Tensor<4>>,
     image_queries: Option<Param<Tensor<4>>>,
@@ -150,7 +151,7 @@ impl ReinboT {
     }
 
     /// Input tokens then query tokens for every step: [b, t, tokens per step, hidden] laid out
-    /// as `layout` (which may omit [IMAGE] queries).
+    /// as `layout` (which may omit \[IMAGE\] queries).
     fn tokens(&self, obs: &Observations, layout: &TokenLayout) -> Result<Tensor<4>, ModelError> {
         let [b, t, _] = obs.state_arm.dims();
         let h = self.config.backbone.hidden;
@@ -218,7 +219,7 @@ impl ReinboT {
             .reshape([b, t, h])
     }
 
-    /// The action decoder's condition at every step: the [ACTION] outputs joined with
+    /// The action decoder's condition at every step: the \[ACTION\] outputs joined with
     /// ĝ_hidden (unless `hidden_to_actions` is off) and, with `value` conditioning, an
     /// embedding of `value` [b, t, rtg dim].
     fn condition(
@@ -243,7 +244,7 @@ impl ReinboT {
     }
 
     /// The part training and acting share: tokens as `layout` lays them out, the backbone, the
-    /// RTG decoder on [RTG], and the [ACTION] outputs at every step.
+    /// RTG decoder on \[RTG\], and the \[ACTION\] outputs at every step.
     fn backbone_and_rtg(
         &self,
         obs: &Observations,
@@ -334,7 +335,7 @@ impl ReinboT {
         })
     }
 
-    /// Alg. 1: one forward pass for the newest step of each window, without [IMAGE] queries,
+    /// Alg. 1: one forward pass for the newest step of each window, without \[IMAGE\] queries,
     /// without the CVAE encoder (z = 0) and without any return given: `value` conditioning
     /// reads the network's own predicted return-to-go.
     pub fn act(&self, obs: &Observations) -> Result<Act, ModelError> {

@@ -8,6 +8,7 @@
 
 use std::cell::Cell;
 
+use burn::module::Param;
 use burn::nn::Dropout;
 use burn::prelude::*;
 use burn::tensor::Distribution;
@@ -100,6 +101,19 @@ pub fn dropout<const D: usize>(module: &Dropout, input: Tensor<D>) -> Tensor<D> 
     );
     let mask = Tensor::<D>::from_data(TensorData::new(values, shape), &device);
     input * mask
+}
+
+/// A parameter initialised from N(0, std²), as GR-1 initialises its query tokens.
+pub(crate) fn normal_param<const D: usize>(
+    shape: [usize; D],
+    std: f64,
+    device: &Device,
+) -> Param<Tensor<D>> {
+    Param::from_tensor(Tensor::random(
+        shape,
+        Distribution::Normal(0.0, std),
+        device,
+    ))
 }
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
 //! The RTG decoder P_φ (paper Eq. 8, GR-MG's progress decoder): blocks over the sequence of
-//! [RTG] outputs, causal in time, then a head to the RTG vector. Its last hidden layer ĝ_hidden
+//! \[RTG\] outputs, causal in time, then a head to the RTG vector. Its last hidden layer ĝ_hidden
 //! conditions the action decoder (Eq. 9-10). With `outcome` conditioning the head also
 //! predicts the episode's outcome, one more output after the RTG vector.
 
@@ -44,7 +44,7 @@ impl RtgDecoder {
         }
     }
 
-    /// `rtg_tokens`: the backbone's [RTG] outputs [b, t, hidden]; `valid` [b, t] false at
+    /// `rtg_tokens`: the backbone's \[RTG\] outputs [b, t, hidden]; `valid` [b, t] false at
     /// padded steps, which are not read.
     pub fn forward(&self, rtg_tokens: Tensor<3>, valid: Tensor<2, Bool>) -> RtgPrediction {
         let [b, t, _] = rtg_tokens.dims();

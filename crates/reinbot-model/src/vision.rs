@@ -8,12 +8,12 @@
 use burn::module::Param;
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::Distribution;
 use burn::tensor::activation::gelu;
 
 use crate::attention::{Attention, AttentionConfig};
 use crate::block::{Activation, BlockConfig, Stack};
 use crate::config::{CameraConfig, ResamplerConfig, VisionConfig};
+use crate::random::normal_param;
 
 /// `[n, 3, h, w]` → `[n, (h/p)·(w/p), p·p·3]`, patches row-major, pixels (row, col, channel)
 /// as MAE's `patchify`.
@@ -24,18 +24,6 @@ pub fn patchify(images: Tensor<4>, patch: usize) -> Tensor<3> {
         .reshape([n, c, gh, patch, gw, patch])
         .permute([0, 2, 4, 3, 5, 1])
         .reshape([n, gh * gw, patch * patch * c])
-}
-
-pub(crate) fn normal_param<const D: usize>(
-    shape: [usize; D],
-    std: f64,
-    device: &Device,
-) -> Param<Tensor<D>> {
-    Param::from_tensor(Tensor::random(
-        shape,
-        Distribution::Normal(0.0, std),
-        device,
-    ))
 }
 
 /// A ViT shared by the cameras; each camera has its own position table (their sizes differ).

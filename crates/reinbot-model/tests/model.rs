@@ -5,9 +5,9 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use reinbot_model::cvae::ActionChunk;
-use reinbot_model::model::Observations;
-use reinbot_model::text::{LanguageInput, hash_words, words_batch};
+use reinbot_model::ActionChunk;
+use reinbot_model::Observations;
+use reinbot_model::{LanguageInput, hash_words, words_batch};
 use reinbot_model::{ModelConfig, synthetic_batch};
 
 fn tiny() -> ModelConfig {
@@ -141,10 +141,10 @@ fn hashed_words_are_stable_and_padded() {
     let b = hash_words("open the drawer", &cfg);
     assert_eq!(a, b);
     assert_eq!(a.len(), cfg.max_words + 1);
-    assert_eq!(a[0], reinbot_model::text::START);
+    assert_eq!(a[0], reinbot_model::START_WORD);
     assert!(a[1..4].iter().all(|&i| i >= 2 && (i as usize) < cfg.vocab));
-    assert!(a[4..].iter().all(|&i| i == reinbot_model::text::PAD));
-    assert_eq!(hash_words("", &cfg)[1], reinbot_model::text::PAD);
+    assert!(a[4..].iter().all(|&i| i == reinbot_model::PAD_WORD));
+    assert_eq!(hash_words("", &cfg)[1], reinbot_model::PAD_WORD);
 }
 
 /// Collects, for every float parameter that requires a gradient, its path and whether its
@@ -311,7 +311,7 @@ fn the_rtg_loss_is_reported_on_the_raw_return_scale() {
     batch.targets.rtg_scale = 4.0;
     device.seed(4);
     let (scaled, _) = net.loss(&batch).unwrap();
-    let value = |l: &reinbot_model::loss::Losses, k: &str| {
+    let value = |l: &reinbot_model::Losses, k: &str| {
         l.values().into_iter().find(|(n, _)| *n == k).unwrap().1
     };
     let (r1, r4) = (value(&unscaled, "rtg"), value(&scaled, "rtg"));
@@ -501,7 +501,7 @@ fn a_detached_rtg_decoder_sends_no_gradient_into_the_backbone() {
         let batch = synthetic_batch(&cfg, 4, 1, &device);
         let (losses, _) = net.loss(&batch).unwrap();
         let grads = losses.rtg.unwrap().backward();
-        let reached = |module: &dyn Fn(&mut GradCheck)| {
+        let reached = |module: &dyn Fn(&mut GradCheck<'_>)| {
             let mut check = GradCheck {
                 grads: &grads,
                 path: vec![],

@@ -5,10 +5,10 @@
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use reinbot_model::model::Observations;
-use reinbot_model::parallel::{StepPlan, act_in_shards, loss_and_gradients};
-use reinbot_model::text::LanguageInput;
+use reinbot_model::LanguageInput;
+use reinbot_model::Observations;
 use reinbot_model::{ModelConfig, synthetic_batch};
+use reinbot_model::{StepPlan, act_in_shards, loss_and_gradients};
 
 /// Tiny, with the image decoder and every head on, and no dropout, so that one thread and two
 /// draw no random numbers that could differ.

@@ -89,14 +89,9 @@ impl Default for RewardConfig {
 }
 
 impl RewardConfig {
-    /// `paper`: the defaults. `ranked` (**ours**): a dense return that ranks behaviour within a task (docs/DESIGN.md §2): r3 in
-    /// physical units, capped at 2e5 per step and weighted 5e-6 (a clean step costs ≈ 0.1, a
-    /// step under action noise 0.15 ≈ 0.65), completion weighted 1.0 so that a smooth failure
-    /// ranks below a jerky success. `reinbot bench returns --per-task 4` (eight articulated
-    /// tasks): Spearman ρ of quality vs RTG₀ 0.82 … 0.98 on seeds 0 and 1, where the paper's
-    /// defaults give −0.63 … 0.08. Not the default: on `reinbot bench two-mode` (16 / 16
-    /// split) it makes return conditioning worse (value 0.67 where the paper's reward gives
-    /// 1.00); on `reinbot demo`'s data it puts ReinboT ahead of GR-1.
+    /// `paper`: the defaults. `ranked` (**ours**): a dense return that ranks behaviour within a
+    /// task: r3 in physical units, capped and weighted so that a smooth failure ranks below a
+    /// jerky success (docs/DESIGN.md §2 has the measurements).
     pub fn preset(preset: reinbot_core::RewardPreset) -> Self {
         match preset {
             reinbot_core::RewardPreset::Paper => Self::default(),
@@ -120,11 +115,8 @@ impl RewardConfig {
     }
 
     /// `untimed` (**ours**): `ranked` with r4 paid on a success's last `sparse_steps` steps
-    /// only. Under `ranked`, r4 = 1 at every step of a success makes its return-to-go a
-    /// countdown of the steps left (R² on (len − t)/len up to 0.69 per task); paid at the end
-    /// it is flat in time (R² ≤ 0.05 on the eight articulated tasks), and the weight 10 keeps
-    /// a failure ranked below a success (Spearman ρ of quality vs RTG₀ 0.78 … 0.90, where 1.0
-    /// gives 0.26 … 0.60). `reinbot bench returns --per-task 4 --rewards untimed`.
+    /// only (weight 10), so the return-to-go ranks behaviour without counting down the time left
+    /// (docs/DESIGN.md §2 has the measurements).
     pub fn untimed() -> Self {
         let ranked = Self::ranked();
         Self {
@@ -220,7 +212,7 @@ fn joint_rows(states: &[Vec<f32>], j0: usize, j1: usize) -> Vec<Vec<f32>> {
 }
 
 /// Every state of a trajectory, normalised as r1 compares them.
-pub fn normalised_states(traj: &Trajectory) -> Vec<Vec<f32>> {
+pub fn normalised_states(traj: &Trajectory<'_>) -> Vec<Vec<f32>> {
     traj.states
         .iter()
         .map(|s| normalised(s, traj.state_mean, traj.state_std))
@@ -244,7 +236,7 @@ struct Goals<'a> {
 
 impl<'a> Goals<'a> {
     /// The paper's: the episode's own sub-goals, each step scored against its segment's end.
-    fn own(traj: &'a Trajectory, norm: &'a [Vec<f32>], cfg: &RewardConfig) -> Self {
+    fn own(traj: &'a Trajectory<'_>, norm: &'a [Vec<f32>], cfg: &RewardConfig) -> Self {
         let n = traj.states.len();
         let subgoals = own_subgoals(traj.states, traj.actions, traj.fps, &cfg.subgoals);
         let seg = segment_of(n, &subgoals);
@@ -289,7 +281,7 @@ impl<'a> Goals<'a> {
 }
 
 /// Computes r1..r4, sub-goals and the sparse rewards of one episode.
-pub fn episode_rewards(traj: &Trajectory, cfg: &RewardConfig) -> EpisodeRewards {
+pub fn episode_rewards(traj: &Trajectory<'_>, cfg: &RewardConfig) -> EpisodeRewards {
     let n = traj.states.len();
     let [j0, j1] = cfg.subgoals.joints;
     let joints = joint_rows(traj.states, j0, j1);

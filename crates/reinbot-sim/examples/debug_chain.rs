@@ -12,7 +12,7 @@ fn main() {
     for i in first..first + count {
         let chain = sampler.chain(i);
         env.reset_to(&chain.initial);
-        let mut rng = ChaCha8Rng::seed_from_u64(0 ^ (i << 20));
+        let mut rng = ChaCha8Rng::seed_from_u64(i << 20);
         for task in chain.tasks() {
             let style = ExpertStyle::sample(&mut rng, 0.3, 0.0);
             let before = env.state();

@@ -34,7 +34,11 @@ fn wander(step: u64) -> [f32; ACTION_DIM] {
         (t * 0.7).cos(),
         (t * 0.5).sin() * 0.8,
         (t * 0.3).sin() * 0.5,
-        if (step / 25) % 2 == 0 { 1.0 } else { -1.0 },
+        if (step / 25).is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        },
     ]
 }
 

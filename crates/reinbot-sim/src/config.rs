@@ -52,6 +52,7 @@ impl Default for SimConfig {
 /// Scene variations for the out-of-distribution evaluation suites.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
+#[derive(Default)]
 pub struct Variation {
     /// Table colour, RGB in [0, 1], instead of the scene's own.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -63,17 +64,6 @@ pub struct Variation {
     pub distractors: u32,
     /// Unseen block colours and shapes (cylinders instead of boxes).
     pub unseen_objects: bool,
-}
-
-impl Default for Variation {
-    fn default() -> Self {
-        Self {
-            table_color: None,
-            table_texture: None,
-            distractors: 0,
-            unseen_objects: false,
-        }
-    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -12,7 +12,11 @@ fn actions(step: u64) -> [f32; ACTION_DIM] {
         (t * 0.6).cos(),
         (t * 0.4).sin(),
         (t * 0.3).cos() * 0.5,
-        if (step / 30) % 2 == 0 { 1.0 } else { -1.0 },
+        if (step / 30).is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        },
     ]
 }
 

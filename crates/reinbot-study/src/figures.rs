@@ -75,7 +75,7 @@ impl DatasetReturns {
             .iter()
             .zip(results)
             .filter(|(row, (_, r))| {
-                row.reward_mode == RewardMode::DenseFull && !r.predicted_rtg.is_empty()
+                row.reward_mode() == RewardMode::DenseFull && !r.predicted_rtg.is_empty()
             })
             .map(|(_, (_, r))| r)
             .collect();

@@ -240,7 +240,7 @@ pub fn run_study(
                 r.policy
             );
             let path = dir.join("rtg_predicted_vs_data.png");
-            returns.figure(row.reward_mode, &title, &[&r], &path)?;
+            returns.figure(row.reward_mode(), &title, &[&r], &path)?;
         }
         results.push((row.name.clone(), r));
     }

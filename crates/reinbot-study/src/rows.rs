@@ -1,60 +1,49 @@
 //! The rows of the studies: which variant, return and ablation each trains.
 
 use reinbot_core::{RewardComponent, RewardMode, RtgConditioning, Source, Variant};
+use reinbot_train::TrainOverrides;
 
-/// One row of a study.
+/// One row of a study: a name and what it changes in the preset's run config.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
     pub name: String,
-    pub variant: Variant,
-    pub reward_mode: RewardMode,
-    /// The reward component left out of the return ("w/o r_i").
-    pub without: Option<RewardComponent>,
     /// GR-1 trained on the annotated episodes only (no pre-training).
     pub annotated_only: bool,
-    /// The RTG loss's expectile m (the preset's, 0.9, when `None`).
-    pub expectile: Option<f64>,
-    /// The outcome loss's weight (the preset's, 1.0, when `None`).
-    pub outcome_weight: Option<f64>,
-    /// λ, the RTG loss's weight (the preset's, 1e-3, when `None`).
-    pub rtg_weight: Option<f64>,
-    /// β of the advantage-weighted action loss (off, the paper's, when `None`), and what its
-    /// advantage measures (the outcome one makes the head predict the outcome).
-    pub advantage_beta: Option<f64>,
-    pub advantage_signal: reinbot_core::AdvantageSignal,
-    /// What conditions the action decoder (the paper's `hidden` by default).
-    pub conditioning: RtgConditioning,
-    /// Whether the action decoder reads ĝ_hidden (the paper's, by default).
-    pub hidden_to_actions: bool,
-    /// The RTG decoder's gradient stops at the backbone (off by default, as in the paper).
-    pub detach_backbone: bool,
-    /// Pre-training on these sources only (empty: all data). A diagnostic, not a method: it
-    /// needs labels of quality that the methods do not get.
-    pub sources: Vec<Source>,
-    /// Pre-training on the episodes whose task succeeded only (filtered behaviour cloning).
-    pub successful_only: bool,
+    /// The row's changes to the run config, as `reinbot train`'s flags make them; the study
+    /// adds its stage, seed and budget.
+    pub train: TrainOverrides,
 }
 
 impl Row {
     /// Pre-trained on all data, fine-tuned on the annotated episodes, every reward component.
+    /// GR-1 reads no return, so its row does not set one.
     pub fn new(name: impl Into<String>, variant: Variant, reward_mode: RewardMode) -> Self {
         Self {
             name: name.into(),
-            variant,
-            reward_mode,
-            without: None,
             annotated_only: false,
-            expectile: None,
-            outcome_weight: None,
-            rtg_weight: None,
-            advantage_beta: None,
-            advantage_signal: Default::default(),
-            conditioning: RtgConditioning::Hidden,
-            hidden_to_actions: true,
-            detach_backbone: false,
-            sources: Vec::new(),
-            successful_only: false,
+            train: TrainOverrides {
+                variant: Some(variant),
+                reward_mode: (variant != Variant::Gr1).then_some(reward_mode),
+                ..Default::default()
+            },
         }
+    }
+
+    /// The row with `change` made to its overrides.
+    pub fn with(mut self, change: impl FnOnce(&mut TrainOverrides)) -> Self {
+        change(&mut self.train);
+        self
+    }
+
+    /// The row trained on the annotated episodes only.
+    pub fn annotated_only(mut self) -> Self {
+        self.annotated_only = true;
+        self
+    }
+
+    /// The return the row's RTG head learns (the preset's, dense_full, when it sets none).
+    pub fn reward_mode(&self) -> RewardMode {
+        self.train.reward_mode.unwrap_or(RewardMode::DenseFull)
     }
 }
 
@@ -78,26 +67,20 @@ pub fn table1_rows() -> Vec<Row> {
     use RewardMode::*;
     // The decoder reads the episode's outcome (success when acting), not ĝ_hidden, and no
     // outcome loss shapes the backbone.
-    let success_only = |name: &str| Row {
-        conditioning: RtgConditioning::Success,
-        hidden_to_actions: false,
-        outcome_weight: Some(0.0),
-        ..Row::new(name, Variant::Reinbot, DenseFull)
+    let success_only = |name: &str| {
+        Row::new(name, Variant::Reinbot, DenseFull).with(|t| {
+            t.rtg_conditioning = Some(RtgConditioning::Success);
+            t.no_hidden_to_actions = true;
+            t.outcome_weight = Some(0.0);
+        })
     };
     vec![
-        Row {
-            annotated_only: true,
-            ..Row::new("GR-1 (annotated data)", Variant::Gr1, DenseFull)
-        },
+        Row::new("GR-1 (annotated data)", Variant::Gr1, DenseFull).annotated_only(),
         Row::new(BASELINE_ROW, Variant::Gr1, DenseFull),
-        Row {
-            sources: vec![Source::Expert, Source::Play],
-            ..Row::new("GR-1 (oracle: expert + play data)", Variant::Gr1, DenseFull)
-        },
-        Row {
-            successful_only: true,
-            ..Row::new("GR-1 (successful episodes)", Variant::Gr1, DenseFull)
-        },
+        Row::new("GR-1 (oracle: expert + play data)", Variant::Gr1, DenseFull)
+            .with(|t| t.sources = vec![Source::Expert, Source::Play]),
+        Row::new("GR-1 (successful episodes)", Variant::Gr1, DenseFull)
+            .with(|t| t.successful_only = true),
         Row::new("RWR (sparse)", Variant::Rwr, Sparse),
         Row::new("RWR (sub-goal sparse)", Variant::Rwr, SubgoalSparse),
         Row::new("RWR (dense)", Variant::Rwr, DenseSingle),
@@ -106,152 +89,126 @@ pub fn table1_rows() -> Vec<Row> {
         Row::new("ReinboT (dense, single)", Variant::Reinbot, DenseSingle),
         Row::new("ReinboT (dense, full)", Variant::Reinbot, DenseFull),
         // The RTG head as an auxiliary loss only: the action decoder reads nothing of it.
-        Row {
-            hidden_to_actions: false,
-            ..Row::new(
-                "ReinboT (dense, full, no hidden)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
+        Row::new(
+            "ReinboT (dense, full, no hidden)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| t.no_hidden_to_actions = true),
         // The return estimated from what the action loss alone shapes.
-        Row {
-            detach_backbone: true,
-            ..Row::new(
-                "ReinboT (dense, full, detached)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
+        Row::new(
+            "ReinboT (dense, full, detached)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| t.detach_rtg = true),
         // Nothing of the RTG branch but its [RTG] query token: GR-1 plus one idle token.
-        Row {
-            hidden_to_actions: false,
-            rtg_weight: Some(0.0),
-            ..Row::new(
-                "ReinboT (dense, full, no hidden, λ = 0)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
+        Row::new(
+            "ReinboT (dense, full, no hidden, λ = 0)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| {
+            t.no_hidden_to_actions = true;
+            t.rtg_weight = Some(0.0);
+        }),
         // ReinboT's network with the RTG loss off: the RTG decoder still feeds ĝ_hidden to the
         // action decoder, shaped by the action loss alone. What the network adds to GR-1
         // without any return (the sparse rows' returns are small enough that λ·L_RTG nearly
         // vanishes beside the dense one's).
-        Row {
-            rtg_weight: Some(0.0),
-            ..Row::new("ReinboT (λ = 0: no return)", Variant::Reinbot, Sparse)
-        },
-        Row {
-            conditioning: RtgConditioning::Value,
-            ..Row::new("ReinboT (dense, full, value)", Variant::Reinbot, DenseFull)
-        },
-        Row {
-            conditioning: RtgConditioning::Value,
-            ..Row::new("ReinboT (sparse, value)", Variant::Reinbot, Sparse)
-        },
-        Row {
-            conditioning: RtgConditioning::Outcome,
-            ..Row::new(
-                "ReinboT (dense, full, outcome)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
-        Row {
-            conditioning: RtgConditioning::Success,
-            ..Row::new(
-                "ReinboT (dense, full, success)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
-        Row {
-            conditioning: RtgConditioning::Success,
-            ..Row::new("ReinboT (sparse, success)", Variant::Reinbot, Sparse)
-        },
-        Row {
-            conditioning: RtgConditioning::Success,
-            hidden_to_actions: false,
-            ..Row::new(
-                "ReinboT (dense, full, success, no hidden)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
+        Row::new("ReinboT (λ = 0: no return)", Variant::Reinbot, Sparse)
+            .with(|t| t.rtg_weight = Some(0.0)),
+        Row::new("ReinboT (dense, full, value)", Variant::Reinbot, DenseFull)
+            .with(|t| t.rtg_conditioning = Some(RtgConditioning::Value)),
+        Row::new("ReinboT (sparse, value)", Variant::Reinbot, Sparse)
+            .with(|t| t.rtg_conditioning = Some(RtgConditioning::Value)),
+        Row::new(
+            "ReinboT (dense, full, outcome)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| t.rtg_conditioning = Some(RtgConditioning::Outcome)),
+        Row::new(
+            "ReinboT (dense, full, success)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| t.rtg_conditioning = Some(RtgConditioning::Success)),
+        Row::new("ReinboT (sparse, success)", Variant::Reinbot, Sparse)
+            .with(|t| t.rtg_conditioning = Some(RtgConditioning::Success)),
+        Row::new(
+            "ReinboT (dense, full, success, no hidden)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| {
+            t.rtg_conditioning = Some(RtgConditioning::Success);
+            t.no_hidden_to_actions = true;
+        }),
         success_only("ReinboT (dense, full, success, no hidden, no outcome loss)"),
         // The paper's network and test-time pass; the action loss weighted by how much each
         // step's return beats what the RTG head expects from its observation.
-        Row {
-            advantage_beta: Some(1.0),
-            ..Row::new(
-                "ReinboT (dense, full, advantage-weighted)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
+        Row::new(
+            "ReinboT (dense, full, advantage-weighted)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| t.advantage_beta = Some(1.0)),
         // The same from the episode's outcome, which does not shrink along the episode as a
         // return-to-go does (so late steps are not weighted by a smaller spread).
-        Row {
-            advantage_beta: Some(3.0),
-            advantage_signal: reinbot_core::AdvantageSignal::Outcome,
-            ..Row::new(
-                "ReinboT (dense, full, outcome-weighted)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
+        Row::new(
+            "ReinboT (dense, full, outcome-weighted)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| {
+            t.advantage_beta = Some(3.0);
+            t.advantage_signal = Some(reinbot_core::AdvantageSignal::Outcome);
+        }),
         // The same weights from a head that shapes nothing: actions as GR-1's, the RTG and
         // outcome head on the backbone's [RTG] output without sending gradient back.
-        Row {
-            advantage_beta: Some(3.0),
-            advantage_signal: reinbot_core::AdvantageSignal::Outcome,
-            hidden_to_actions: false,
-            detach_backbone: true,
-            ..Row::new(
-                "ReinboT (dense, full, outcome-weighted, no hidden, detached)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
-        Row {
-            advantage_beta: Some(1.0),
-            ..Row::new(
-                "ReinboT (sparse, advantage-weighted)",
-                Variant::Reinbot,
-                Sparse,
-            )
-        },
+        Row::new(
+            "ReinboT (dense, full, outcome-weighted, no hidden, detached)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| {
+            t.advantage_beta = Some(3.0);
+            t.advantage_signal = Some(reinbot_core::AdvantageSignal::Outcome);
+            t.no_hidden_to_actions = true;
+            t.detach_rtg = true;
+        }),
+        Row::new(
+            "ReinboT (sparse, advantage-weighted)",
+            Variant::Reinbot,
+            Sparse,
+        )
+        .with(|t| t.advantage_beta = Some(1.0)),
         // The paper's ReinboT on the filtered data of "GR-1 (successful episodes)".
-        Row {
-            successful_only: true,
-            ..Row::new(
-                "ReinboT (dense, full, successful episodes)",
-                Variant::Reinbot,
-                DenseFull,
-            )
-        },
+        Row::new(
+            "ReinboT (dense, full, successful episodes)",
+            Variant::Reinbot,
+            DenseFull,
+        )
+        .with(|t| t.successful_only = true),
         // Conditioning alone: no return-prediction loss shapes the backbone either.
-        Row {
-            rtg_weight: Some(0.0),
-            ..success_only("ReinboT (dense, full, success, no hidden, λ = 0)")
-        },
+        success_only("ReinboT (dense, full, success, no hidden, λ = 0)")
+            .with(|t| t.rtg_weight = Some(0.0)),
         // The same, with the RTG head trained on the backbone's [RTG] output without shaping it.
-        Row {
-            detach_backbone: true,
-            ..success_only("ReinboT (dense, full, success, no hidden, detached)")
-        },
+        success_only("ReinboT (dense, full, success, no hidden, detached)")
+            .with(|t| t.detach_rtg = true),
     ]
 }
 
 /// The paper's Table 2: ReinboT without each reward component, and without the RTG branch.
 pub fn table2_rows() -> Vec<Row> {
-    let without = RewardComponent::ALL.iter().map(|&c| Row {
-        without: Some(c),
-        ..Row::new(
+    let without = RewardComponent::ALL.iter().map(|&c| {
+        Row::new(
             format!("w/o {} ({})", c.name(), c.title()),
             Variant::Reinbot,
             RewardMode::DenseFull,
         )
+        .with(|t| t.without = vec![c.number()])
     });
     std::iter::once(Row::new(
         "ReinboT (full)",
@@ -272,13 +229,13 @@ pub fn table2_rows() -> Vec<Row> {
 /// against ReinboT's two ways of conditioning actions, under the sparse and the dense return.
 pub fn two_mode_rows() -> Vec<Row> {
     use RewardMode::*;
-    let value = |name: &str, mode| Row {
-        conditioning: RtgConditioning::Value,
-        ..Row::new(name, Variant::Reinbot, mode)
+    let value = |name: &str, mode| {
+        Row::new(name, Variant::Reinbot, mode)
+            .with(|t| t.rtg_conditioning = Some(RtgConditioning::Value))
     };
-    let success = |name: &str, mode| Row {
-        conditioning: RtgConditioning::Success,
-        ..Row::new(name, Variant::Reinbot, mode)
+    let success = |name: &str, mode| {
+        Row::new(name, Variant::Reinbot, mode)
+            .with(|t| t.rtg_conditioning = Some(RtgConditioning::Success))
     };
     vec![
         Row::new(BASELINE_ROW, Variant::Gr1, Sparse),
@@ -295,9 +252,8 @@ pub fn two_mode_rows() -> Vec<Row> {
 /// Fig. 5: ReinboT trained with several expectiles m; the figure overlays each one's predicted
 /// RTG on the dataset's.
 pub fn fig5_rows() -> Vec<Row> {
-    let m = |name: &str, m| Row {
-        expectile: Some(m),
-        ..Row::new(name, Variant::Reinbot, RewardMode::DenseFull)
+    let m = |name: &str, m| {
+        Row::new(name, Variant::Reinbot, RewardMode::DenseFull).with(|t| t.expectile = Some(m))
     };
     vec![
         m("ReinboT m = 0.5", 0.5),
@@ -315,14 +271,16 @@ pub const FIG3_EXPECTILE: f64 = 0.9;
 /// The paper's Fig. 3: ReinboT (dense, full) under λ ∈ {1e-4 … 1e-1} at m = 0.9, and under
 /// m ∈ {0.5, 0.7, 0.9, 0.99} at λ = 1e-3 (one row is in both sweeps).
 pub fn fig3_rows() -> Vec<Row> {
-    let point = |lambda: f64, m: f64| Row {
-        rtg_weight: Some(lambda),
-        expectile: Some(m),
-        ..Row::new(
+    let point = |lambda: f64, m: f64| {
+        Row::new(
             format!("ReinboT (λ = {lambda:e}, m = {m})"),
             Variant::Reinbot,
             RewardMode::DenseFull,
         )
+        .with(|t| {
+            t.rtg_weight = Some(lambda);
+            t.expectile = Some(m);
+        })
     };
     let lambdas = [1e-4, 1e-3, 1e-2, 1e-1].map(|l| point(l, FIG3_EXPECTILE));
     let ms = [0.5, 0.7, 0.99].map(|m| point(FIG3_LAMBDA, m));
@@ -395,7 +353,7 @@ mod tests {
     #[test]
     fn fig3_sweeps_lambda_at_the_default_m_and_m_at_the_default_lambda() {
         let rows = fig3_rows();
-        let point = |r: &Row| (r.rtg_weight.unwrap(), r.expectile.unwrap());
+        let point = |r: &Row| (r.train.rtg_weight.unwrap(), r.train.expectile.unwrap());
         let lambdas: Vec<f64> = rows
             .iter()
             .map(point)

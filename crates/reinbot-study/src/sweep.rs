@@ -48,8 +48,8 @@ pub fn run_fig3(
                 .collect();
             SweepPoint {
                 name: row.name.clone(),
-                lambda: row.rtg_weight.unwrap_or(FIG3_LAMBDA),
-                expectile: row.expectile.unwrap_or(FIG3_EXPECTILE),
+                lambda: row.train.rtg_weight.unwrap_or(FIG3_LAMBDA),
+                expectile: row.train.expectile.unwrap_or(FIG3_EXPECTILE),
                 avg_seq_len: r.pooled.avg_seq_len,
                 interval: r.pooled.avg_seq_len_interval,
                 rtg_r2: (!fits.is_empty()).then(|| fits.iter().sum::<f64>() / fits.len() as f64),

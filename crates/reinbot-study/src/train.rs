@@ -5,11 +5,12 @@ use std::path::{Path, PathBuf};
 
 use reinbot_core::Stage;
 use reinbot_data::lerobot::LeRobotDataset;
-use reinbot_train::{TrainConfig, TrainOptions, train};
+use reinbot_train::{TrainConfig, TrainOptions, TrainOverrides, train};
 
 use crate::{Row, StudyConfig, StudyError};
 
-/// The run config of one stage of `row`.
+/// The run config of one stage of `row`, before it is fitted to the dataset: the preset's,
+/// changed by the row and then by the study's stage, seed and budget.
 fn stage_config(
     row: &Row,
     cfg: &StudyConfig,
@@ -19,39 +20,24 @@ fn stage_config(
     steps: usize,
 ) -> Result<TrainConfig, StudyError> {
     let mut t = TrainConfig::for_preset(cfg.preset, data, &out);
-    t.variant = row.variant;
-    t.reward_mode = row.reward_mode;
-    if let Some(c) = row.without {
-        t.components[c.index()] = false;
+    row.train.apply(&mut t)?;
+    TrainOverrides {
+        stage: Some(stage),
+        seed: Some(cfg.seed),
+        batch: Some(cfg.batch),
+        steps: Some(steps),
+        warmup_epochs: Some(0.0),
+        checkpoint_every: Some(steps.max(1)),
+        val_every: Some((steps / 4).max(1)),
+        val_windows: Some(64),
+        ..Default::default()
     }
-    if let Some(m) = row.expectile {
-        t.model.loss.expectile = m;
-    }
-    if let Some(w) = row.outcome_weight {
-        t.model.loss.outcome = w;
-    }
-    if let Some(beta) = row.advantage_beta {
-        t.model
-            .weight_actions_by_advantage(beta, row.advantage_signal);
-    }
-    if let Some(l) = row.rtg_weight {
-        t.model.loss.rtg = l;
-    }
-    if let Some(r) = t.model.rtg.as_mut() {
-        r.conditioning = row.conditioning;
-        r.hidden_to_actions = row.hidden_to_actions;
-        r.detach_backbone = row.detach_backbone;
-    }
-    t.data.sources = row.sources.clone();
-    t.data.successful_only = row.successful_only;
-    t.stage = stage;
-    t.seed = cfg.seed;
-    t.optim.batch = cfg.batch;
-    t.optim.max_steps = Some(steps);
-    t.optim.warmup_epochs = 0.0;
-    t.checkpoint_every = steps.max(1);
-    t.val_every = (steps / 4).max(1);
-    t.val_windows = 64;
+    .apply(&mut t)?;
+    Ok(t)
+}
+
+/// `t` fitted to the dataset at `data`, with the study's cameras and scene state.
+fn fitted(mut t: TrainConfig, cfg: &StudyConfig, data: &Path) -> Result<TrainConfig, StudyError> {
     let ds = LeRobotDataset::open(data)?;
     t.fit_to_dataset(&ds)?;
     if !cfg.cameras.is_empty() {
@@ -96,7 +82,7 @@ pub(crate) fn train_row(
 ) -> Result<PathBuf, StudyError> {
     let mut last = None;
     if !row.annotated_only && cfg.pretrain_steps > 0 {
-        let t = stage_config(
+        let stage = stage_config(
             row,
             cfg,
             data,
@@ -104,6 +90,7 @@ pub(crate) fn train_row(
             dir.join("pretrain"),
             cfg.pretrain_steps,
         )?;
+        let t = fitted(stage, cfg, data)?;
         tracing::info!("{}: pre-training on all data", row.name);
         run_stage(&t, cfg)?;
         last = Some(t.out.clone());
@@ -114,7 +101,7 @@ pub(crate) fn train_row(
         cfg.finetune_steps
     };
     if finetune_steps > 0 {
-        let mut t = stage_config(
+        let stage = stage_config(
             row,
             cfg,
             data,
@@ -122,6 +109,7 @@ pub(crate) fn train_row(
             dir.join("finetune"),
             finetune_steps,
         )?;
+        let mut t = fitted(stage, cfg, data)?;
         t.init_from = last.clone();
         tracing::info!("{}: fine-tuning on annotated data", row.name);
         run_stage(&t, cfg)?;

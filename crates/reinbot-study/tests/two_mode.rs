@@ -36,7 +36,7 @@ fn held_out_r2(run: &Path) -> f64 {
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
         .filter(|v| v["kind"] == "val")
         .filter_map(|v| v["loss"]["rtg_r2"].as_f64())
-        .last()
+        .next_back()
         .expect("validation lines with rtg_r2")
 }
 
@@ -97,10 +97,8 @@ fn value_conditioning_picks_the_succeeding_mode_where_imitation_cannot() {
 
     // The RTG head is a function of the observation: at m = 0.5 (the conditional mean) its
     // prediction on held-out windows explains at least half the variance of the return.
-    let mean = Row {
-        expectile: Some(0.5),
-        ..Row::new("ReinboT m = 0.5", Variant::Reinbot, RewardMode::DenseFull)
-    };
+    let mean = Row::new("ReinboT m = 0.5", Variant::Reinbot, RewardMode::DenseFull)
+        .with(|t| t.expectile = Some(0.5));
     let seed0 = tmp.path().join("seed-0");
     run_study("two-mode R²", &[mean], &config(), &seed0).unwrap();
     let r2 = held_out_r2(&seed0.join("reinbot-m-0-5/pretrain"));

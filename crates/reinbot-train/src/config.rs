@@ -46,8 +46,8 @@ fn default_shards() -> usize {
 
 impl OptimConfig {
     /// How each step spreads its batch over threads and micro-batches.
-    pub fn step_plan(&self) -> reinbot_model::parallel::StepPlan {
-        reinbot_model::parallel::StepPlan {
+    pub fn step_plan(&self) -> reinbot_model::StepPlan {
+        reinbot_model::StepPlan {
             shards: self.shards,
             micro_batch: self.micro_batch,
         }
@@ -125,7 +125,7 @@ pub struct TrainConfig {
 
 impl TrainConfig {
     /// Defaults for a model preset: Table 4 for `paper`, shorter and smaller for the others
-    /// (`reinbot_model::presets`).
+    /// ([`reinbot_model::PresetSpec`]).
     pub fn for_preset(preset: Preset, dataset: &Path, out: &Path) -> Self {
         let PresetSpec { model, training: t } = PresetSpec::of(preset);
         let pads = model

@@ -14,9 +14,9 @@ use reinbot_data::cache_budget::{auto_budget, available_memory, decoded_bytes};
 use reinbot_data::episode::{ACTION, ENV_STATE, STATE};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::window::{Window, WindowLoader, WindowSpec};
-use reinbot_model::loss::Targets;
-use reinbot_model::text::{LanguageInput, words_batch};
+use reinbot_model::Targets;
 use reinbot_model::{FrameInput, ModelConfig, TrainBatch};
+use reinbot_model::{LanguageInput, words_batch};
 
 use crate::TrainError;
 use crate::config::{Stage, TrainConfig, Variant};
@@ -36,6 +36,15 @@ pub const AUGMENT: u64 = 2;
 pub const NOISE: u64 = 3;
 pub const DROPOUT: u64 = 4;
 
+/// (episode, frame) of a history slot; `None` at padding.
+pub type FrameId = Option<(usize, usize)>;
+
+/// Cached ViT features of camera `c` for some frames ([n, 1 + patches, width]).
+pub type FrameFeatures<'a> = &'a dyn Fn(usize, &[FrameId]) -> Result<Tensor<3>, TrainError>;
+
+/// An episode's return-to-go (ReinboT) and discounted returns (RWR), shared by its windows.
+type EpisodeTargets = (Arc<Vec<f32>>, Arc<Vec<f32>>);
+
 /// One window on the host, before batching.
 struct Sample {
     instruction: String,
@@ -47,7 +56,7 @@ struct Sample {
     /// Per camera `[t, 3, h, w]`, or empty when features come from the cache.
     images: Vec<Vec<f32>>,
     /// (episode, frame) of each history slot, for the feature cache.
-    frames: Vec<Option<(usize, usize)>>,
+    frames: Vec<FrameId>,
     arm: Vec<f32>,
     gripper: Vec<f32>,
     present: Vec<f32>,
@@ -203,7 +212,7 @@ impl TrainData {
         order
     }
 
-    fn derived(&self, w: &Window) -> Result<(Arc<Vec<f32>>, Arc<Vec<f32>>), TrainError> {
+    fn derived(&self, w: &Window) -> Result<EpisodeTargets, TrainError> {
         let e = w.episode_index;
         {
             let d = self.derived.lock().expect("derived lock");
@@ -405,12 +414,10 @@ impl TrainData {
         windows: &[usize],
         step_seed: u64,
         augment: bool,
-        features: Option<
-            &dyn Fn(usize, &[Option<(usize, usize)>]) -> Result<Tensor<3>, TrainError>,
-        >,
+        features: Option<FrameFeatures<'_>>,
         text: Option<&HashMap<String, Vec<f32>>>,
         device: &Device,
-    ) -> Result<(TrainBatch, Vec<Vec<Option<(usize, usize)>>>), TrainError> {
+    ) -> Result<(TrainBatch, Vec<Vec<FrameId>>), TrainError> {
         let with_images: Vec<bool> = self
             .model
             .cameras
@@ -459,7 +466,7 @@ impl TrainData {
             let [h, w] = cam.size;
             frames.push(match features {
                 Some(f) => {
-                    let ids: Vec<Option<(usize, usize)>> = samples
+                    let ids: Vec<FrameId> = samples
                         .iter()
                         .flat_map(|s| s.frames.iter().copied())
                         .collect();

@@ -10,7 +10,7 @@ use reinbot_model::{ReinboT, TrainBatch};
 
 use crate::TrainError;
 use crate::config::TrainConfig;
-use crate::data::TrainData;
+use crate::data::{FrameFeatures, FrameId, TrainData};
 
 /// Cached frame features, keyed by (camera, episode, frame).
 type FrameCache = Mutex<HashMap<(usize, usize, usize), Vec<f32>>>;
@@ -62,15 +62,13 @@ impl FeatureSource {
         feature_device: &Device,
         lift: impl Fn(Tensor<3>) -> Tensor<3>,
     ) -> Result<TrainBatch, TrainError> {
-        let cached = |c: usize, ids: &[Option<(usize, usize)>]| -> Result<Tensor<3>, TrainError> {
+        let cached = |c: usize, ids: &[FrameId]| -> Result<Tensor<3>, TrainError> {
             let (Some(cache), Some(net)) = (&self.frames, vit) else {
                 return Err(TrainError::Data("no frame-feature cache".into()));
             };
             features_for(net, data, cache, c, ids, feature_device).map(&lift)
         };
-        let features: Option<
-            &dyn Fn(usize, &[Option<(usize, usize)>]) -> Result<Tensor<3>, TrainError>,
-        > = if self.frames.is_some() {
+        let features: Option<FrameFeatures<'_>> = if self.frames.is_some() {
             Some(&cached)
         } else {
             None
@@ -94,7 +92,7 @@ fn features_for(
     data: &TrainData,
     cache: &FrameCache,
     c: usize,
-    ids: &[Option<(usize, usize)>],
+    ids: &[FrameId],
     device: &Device,
 ) -> Result<Tensor<3>, TrainError> {
     let cam = &net.config().cameras[c];

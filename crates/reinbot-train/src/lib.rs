@@ -9,12 +9,14 @@ pub mod config;
 pub mod data;
 mod features;
 pub mod optim;
+mod overrides;
 pub mod plot;
 pub mod processor;
 pub mod run;
 pub mod targets;
 
 pub use config::{Stage, TrainConfig, Variant};
+pub use overrides::TrainOverrides;
 pub use processor::Processor;
 pub use run::{RunSummary, TrainOptions, train};
 

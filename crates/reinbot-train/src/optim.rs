@@ -157,7 +157,7 @@ impl AdamW {
                 data.push((format!("{k}.{suffix}"), bytes, v.len()));
             }
         }
-        let views: Vec<(String, TensorView)> = data
+        let views: Vec<(String, TensorView<'_>)> = data
             .iter()
             .map(|(name, bytes, n)| {
                 Ok((

@@ -23,7 +23,7 @@ use crate::config::TrainConfig;
 use crate::data::{DROPOUT, TrainData, stream};
 use crate::features::FeatureSource;
 use crate::optim::{AdamW, learning_rate};
-use reinbot_model::parallel::{StepGradients, loss_and_gradients};
+use reinbot_model::{StepGradients, loss_and_gradients};
 
 pub use reinbot_model::checkpoint::{
     RUN_CHECKPOINTS as CHECKPOINTS, RUN_FINAL as FINAL, RUN_STATE as STATE,
@@ -178,12 +178,12 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary, Train
             "loss {:.4} lr {:.2e} {sps:.1} samples/s",
             s.loss, s.lr
         ));
-        if step % cfg.val_every.max(1) == 0 || step == t.total {
-            if let Some((v, terms)) = t.validate(&net.valid())? {
-                first_val.get_or_insert(v);
-                last_val = Some(v);
-                metrics.log(serde_json::json!({"kind": "val", "step": step, "loss": terms}));
-            }
+        if (step % cfg.val_every.max(1) == 0 || step == t.total)
+            && let Some((v, terms)) = t.validate(&net.valid())?
+        {
+            first_val.get_or_insert(v);
+            last_val = Some(v);
+            metrics.log(serde_json::json!({"kind": "val", "step": step, "loss": terms}));
         }
         if step % cfg.checkpoint_every.max(1) == 0 || step == t.total {
             t.checkpoint(&net, &opt, step)?;

@@ -1,5 +1,8 @@
 //! `reinbot`: the command line over the reinbot crates.
 
+// The doc comments here are `--help` text for clap, written for a terminal, not rustdoc.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 mod bench_cmd;
 mod bench_model_cmd;
 mod data_cmd;
@@ -85,7 +88,7 @@ fn default_sigpipe(command: &Command) {
 
 fn main() -> anyhow::Result<()> {
     use std::io::IsTerminal;
-    reinbot_model::allocator::keep_tensor_buffers();
+    reinbot_model::keep_tensor_buffers();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),

@@ -174,8 +174,7 @@ fn a_robot_with_its_own_conventions_trains_and_acts_in_them() {
 
     // The checkpoint carries the embodiment: native observations in, native actions out.
     let mut policy =
-        reinbot_model::policy::NetworkPolicy::load(&run, 1, reinbot_core::ChunkExecution::First)
-            .unwrap();
+        reinbot_model::NetworkPolicy::load(&run, 1, reinbot_core::ChunkExecution::First).unwrap();
     assert_eq!(policy.processor.embodiment, e);
     assert_eq!(policy.processor.cameras[0].0, CAMERA);
     policy.reset_slot(0, "pick up the puck");

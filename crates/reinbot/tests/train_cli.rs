@@ -128,3 +128,65 @@ fn model_summary_reports_trainable_and_frozen_parameters() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("tiny, small, paper"));
 }
+
+#[test]
+fn train_flags_reach_the_config_and_an_option_the_variant_cannot_use_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = make_dataset(tmp.path());
+    let dry = |extra: &[&str]| {
+        let mut args = vec!["train", "--dataset", &data, "--preset", "tiny", "--dry-run"];
+        args.extend_from_slice(extra);
+        reinbot(&args, &[])
+    };
+    let o = dry(&[
+        "--rtg-conditioning",
+        "value",
+        "--without",
+        "3",
+        "--steps",
+        "5",
+    ]);
+    ok(&o);
+    let cfg: toml::Value = toml::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    assert_eq!(cfg["model"]["rtg"]["conditioning"].as_str(), Some("value"));
+    assert_eq!(cfg["optim"]["max_steps"].as_integer(), Some(5));
+    assert_eq!(cfg["components"][2].as_bool(), Some(false));
+
+    for (flags, named) in [
+        (
+            &["--variant", "gr1", "--rtg-conditioning", "value"][..],
+            "--rtg-conditioning",
+        ),
+        (
+            &["--variant", "gr1", "--reward-mode", "sparse"][..],
+            "--reward-mode",
+        ),
+        (
+            &["--variant", "rwr", "--expectile", "0.7"][..],
+            "--expectile",
+        ),
+        (&["--rwr-weighting", "return"][..], "--rwr-weighting"),
+    ] {
+        let o = dry(flags);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(named),
+            "{flags:?}: {err}"
+        );
+    }
+
+    let missing = tmp.path().join("no-such-data").display().to_string();
+    let o = reinbot(
+        &[
+            "train",
+            "--dataset",
+            &missing,
+            "--preset",
+            "tiny",
+            "--dry-run",
+        ],
+        &[],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("no-such-data"), "{err}");
+}

@@ -42,6 +42,9 @@ pub struct VideoSpan {
     pub to_timestamp: f64,
 }
 
+/// An episode's (first row, row count) inside one data file, by episode index.
+type RowOffsets = HashMap<i64, (usize, usize)>;
+
 /// An opened dataset. Episodes are read on demand.
 pub struct LeRobotDataset {
     root: PathBuf,
@@ -52,7 +55,7 @@ pub struct LeRobotDataset {
     metas: Option<Vec<EpisodeMeta>>,
     stats: serde_json::Map<String, Value>,
     /// Row offset of each episode inside its data file, per file.
-    row_index: Mutex<HashMap<PathBuf, Arc<HashMap<i64, (usize, usize)>>>>,
+    row_index: Mutex<HashMap<PathBuf, Arc<RowOffsets>>>,
     videos: Mutex<HashMap<PathBuf, Arc<Vec<Image>>>>,
 }
 

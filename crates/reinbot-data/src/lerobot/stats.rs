@@ -79,8 +79,8 @@ impl ImageStatsAcc {
     pub fn add(&mut self, rgb: &[u8]) {
         self.frames += 1;
         for px in rgb.chunks_exact(3) {
-            for c in 0..3 {
-                self.hist[c][px[c] as usize] += 1;
+            for (h, &v) in self.hist.iter_mut().zip(px) {
+                h[v as usize] += 1;
             }
         }
     }
@@ -88,27 +88,27 @@ impl ImageStatsAcc {
     pub fn stats(&self) -> FeatureStats {
         let hist = &self.hist;
         let mut out = FeatureStats::empty(3, self.frames, true);
-        for c in 0..3 {
-            let total: u64 = hist[c].iter().sum();
+        for (c, h) in hist.iter().enumerate() {
+            let total: u64 = h.iter().sum();
             let n = total.max(1) as f64;
-            let mean = hist[c]
+            let mean = h
                 .iter()
                 .enumerate()
                 .map(|(v, k)| v as f64 * *k as f64)
                 .sum::<f64>()
                 / n;
-            let var = hist[c]
+            let var = h
                 .iter()
                 .enumerate()
                 .map(|(v, k)| (v as f64 - mean).powi(2) * *k as f64)
                 .sum::<f64>()
                 / n;
-            out.min[c] = hist[c].iter().position(|k| *k > 0).unwrap_or(0) as f64 / 255.0;
-            out.max[c] = hist[c].iter().rposition(|k| *k > 0).unwrap_or(0) as f64 / 255.0;
+            out.min[c] = h.iter().position(|k| *k > 0).unwrap_or(0) as f64 / 255.0;
+            out.max[c] = h.iter().rposition(|k| *k > 0).unwrap_or(0) as f64 / 255.0;
             out.mean[c] = mean / 255.0;
             out.std[c] = var.sqrt() / 255.0;
             for (i, (_, q)) in QUANTILES.iter().enumerate() {
-                out.quantiles[i][c] = quantile_hist(&hist[c], total, *q) / 255.0;
+                out.quantiles[i][c] = quantile_hist(h, total, *q) / 255.0;
             }
         }
         out

@@ -179,7 +179,7 @@ fn file_identity(path: &Path) -> Result<FileIdentity, DataError> {
 /// Global statistics accumulated over every frame.
 enum Acc {
     Numeric { dim: usize, values: Vec<f64> },
-    Image(ImageStatsAcc),
+    Image(Box<ImageStatsAcc>),
 }
 
 /// Streams episodes into a LeRobot v3.0 dataset.
@@ -471,7 +471,7 @@ impl DatasetWriter {
         let global = match self
             .acc
             .entry(key.to_string())
-            .or_insert_with(|| Acc::Image(ImageStatsAcc::default()))
+            .or_insert_with(|| Acc::Image(Box::default()))
         {
             Acc::Image(g) => g,
             Acc::Numeric { .. } => unreachable!("a feature keeps its kind"),

@@ -12,7 +12,7 @@ pub struct WordPiece {
     unk: u32,
     cls: u32,
     sep: u32,
-    /// Ids kept per sentence, [CLS] and [SEP] included (sentence-transformers: 256).
+    /// Ids kept per sentence, \[CLS\] and \[SEP\] included (sentence-transformers: 256).
     pub max_len: usize,
 }
 
@@ -131,7 +131,7 @@ impl WordPiece {
         out.extend(pieces);
     }
 
-    /// `[CLS] pieces… [SEP]`, truncated to `max_len`.
+    /// `[CLS] pieces… \[SEP\]`, truncated to `max_len`.
     pub fn encode(&self, text: &str) -> Vec<u32> {
         let mut ids = vec![self.cls];
         for w in Self::words(text) {
