@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Pools the chains of study runs made by separate commands into one table.
 
-`reinbot bench table1|table2 --seeds ...` pools the seeds of one command. Seeds run by
+`reinbot-lab run table1|table2 --seeds ...` pools the seeds of one command. Seeds run by
 different commands (say 0-2 in one folder, 3-4 in another) are pooled here from each row's
 `results.json`. A chain's length is recovered from `chain_sr` (the share of chains that got at
 least k tasks done). The avg len interval is a bootstrap over all chains (4,000 resamples,

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Makes bench/reward_reference/.venv with the pinned scikit-image, OpenCV and pyarrow that
-# `reinbot reward bench --compare-python` was measured with. PyPI only.
+# `reinbot-lab bench reward --compare-python` was measured with. PyPI only.
 #
 #   bash bench/reward_reference/setup.sh        # uses python3 (3.11 or 3.12)
 #   PYTHON=python3.12 bash bench/reward_reference/setup.sh

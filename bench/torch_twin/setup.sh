@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Makes bench/torch_twin/.venv with the pinned PyTorch the twin was measured with, for
-# `reinbot bench model --compare-torch` and run.sh. PyPI only (torch's default wheel, ~1 GB
+# `reinbot-lab bench model --compare-torch` and run.sh. PyPI only (torch's default wheel, ~1 GB
 # with its CUDA libraries; the twin runs on the CPU).
 #
 #   bash bench/torch_twin/setup.sh            # uses python3.12 (pyenv: PYENV_VERSION=3.12.1)

@@ -34,6 +34,8 @@ pub enum RewardError {
     Data(#[from] DataError),
     #[error("{file}: the reward pass needs {what}")]
     Missing { file: String, what: String },
+    #[error("reward config {file}: {message}")]
+    Config { file: String, message: String },
 }
 
 /// What a reward pass did.

@@ -89,6 +89,16 @@ impl Default for RewardConfig {
 }
 
 impl RewardConfig {
+    /// A reward config from a TOML file (fields of `RewardConfig`; the rest the defaults').
+    pub fn from_toml_file(path: &std::path::Path) -> Result<Self, crate::dataset::RewardError> {
+        let bad = |message: String| crate::dataset::RewardError::Config {
+            file: path.display().to_string(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+        toml::from_str(&text).map_err(|e| bad(format!("{e} (fields of RewardConfig)")))
+    }
+
     /// `paper`: the defaults. `ranked` (**ours**): a dense return that ranks behaviour within a
     /// task: r3 in physical units, capped and weighted so that a smooth failure ranks below a
     /// jerky success (docs/DESIGN.md §2 has the measurements).

@@ -47,7 +47,7 @@ impl SubgoalConfig {
     /// **Ours**, for data under action noise: velocities averaged over 3 steps each side,
     /// stillness thresholds raised by 3 σ of the trajectory's noise floor, gripper changes
     /// held 2 steps, 8 steps between stops. Against the simulator's recorded phase boundaries
-    /// (`reinbot bench subgoals --per-task 3`, sloppiness 0.5, ±2 steps) it finds 93% / 90% /
+    /// (`reinbot-lab bench subgoals --per-task 3`, sloppiness 0.5, ±2 steps) it finds 93% / 90% /
     /// 82% of them at noise 0.05 / 0.1 / 0.15 where the default (ARM's rule) finds 62% / 54%
     /// / 53%, at a lower precision (76% / 69% / 57% against 74% / 92% / 99%).
     pub fn noise_robust() -> Self {

@@ -168,7 +168,7 @@ fn an_api_key_is_required_when_set() {
 
 #[test]
 fn a_soak_of_valid_and_malformed_requests_answers_every_valid_one() {
-    // CI-sized: the full soak (8 × 2000) is `reinbot bench soak`.
+    // CI-sized: the full soak (8 × 2000) is `reinbot-lab bench soak`.
     let r = reinbot_serve::soak::soak(reinbot_model::Preset::Tiny, 3, 60, 3).unwrap();
     assert_eq!(r.wrong_replies, 0, "{r:?}");
     assert_eq!(r.valid_answered, r.valid_sent);

@@ -5,15 +5,18 @@
 //! (pre-training on all data, fine-tuning on the annotated episodes), each evaluated on
 //! CALVIN-protocol chains, and the table and figures written ([`run_study`]), once or once per
 //! seed with every chain of every seed pooled ([`run_seeded_study`]). `reinbot demo` and
-//! `reinbot bench table1|table2|fig3|fig5|two-mode` all go through it; the command line keeps only
+//! `reinbot-lab run table1|table2|fig3|fig5|two-mode` all go through it; the command line keeps only
 //! flags and printing.
 
+#[cfg(feature = "clap")]
+pub mod cli;
 mod dataset;
 mod figures;
 mod recipe;
 pub mod returns;
 pub mod rows;
 mod seeds;
+mod studies;
 pub mod subgoals;
 mod sweep;
 mod train;
@@ -28,8 +31,9 @@ use serde::Serialize;
 
 pub use dataset::prepare_dataset;
 pub use recipe::{RecipeSummary, collect_recipe};
-pub use rows::{Row, demo_rows, fig3_rows, fig5_rows, table1_rows, table2_rows, two_mode_rows};
+pub use rows::Row;
 pub use seeds::{SeededOutcome, SeededRow, run_seeded_study};
+pub use studies::{Runner, Study};
 pub use sweep::{Fig3Outcome, SweepPoint, run_fig3};
 
 #[derive(Debug, thiserror::Error)]

@@ -22,7 +22,7 @@ pub struct SweepPoint {
     pub rtg_r2: Option<f64>,
 }
 
-/// What `reinbot bench fig3` wrote: the seeded table plus `fig3.md`, `fig3.json`, `fig3.png`.
+/// What `reinbot-lab run fig3` wrote: the seeded table plus `fig3.md`, `fig3.json`, `fig3.png`.
 pub struct Fig3Outcome {
     pub points: Vec<SweepPoint>,
     pub markdown: String,
@@ -32,12 +32,13 @@ pub struct Fig3Outcome {
 /// Trains and evaluates every row under every seed ([`run_seeded_study`]), then tabulates and
 /// plots average length and held-out R² against λ (at m = 0.9) and m (at λ = 1e-3).
 pub fn run_fig3(
+    title: &str,
     rows: &[Row],
     cfg: &StudyConfig,
     seeds: &[u64],
     out: &Path,
 ) -> Result<Fig3Outcome, StudyError> {
-    let seeded = run_seeded_study("Fig. 3: ReinboT under λ and m", rows, cfg, seeds, out)?;
+    let seeded = run_seeded_study(title, rows, cfg, seeds, out)?;
     let points: Vec<SweepPoint> = rows
         .iter()
         .zip(&seeded.rows)

@@ -3,7 +3,7 @@
 //! the dataset and the trained rows.
 
 use reinbot_core::{ChunkExecution, Preset};
-use reinbot_study::{StudyConfig, demo_rows, run_study};
+use reinbot_study::{Study, StudyConfig, run_study};
 
 #[test]
 fn a_two_row_study_trains_evaluates_and_writes_its_table() {
@@ -25,7 +25,7 @@ fn a_two_row_study_trains_evaluates_and_writes_its_table() {
         gifs: 1,
         ..StudyConfig::default()
     };
-    let rows = demo_rows();
+    let rows = Study::load("demo").unwrap().rows;
     let outcome = run_study("test study", &rows, &cfg, &out).unwrap();
     let names: Vec<&str> = outcome.rows.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(names, ["ReinboT (dense, full)", "GR-1 (all data)"]);

@@ -8,14 +8,14 @@
 use std::path::Path;
 
 use reinbot_core::{Preset, RewardMode, Variant};
-use reinbot_study::{Row, StudyConfig, run_seeded_study, run_study, two_mode_rows};
+use reinbot_study::{Row, Study, StudyConfig, run_seeded_study, run_study};
 
 fn config() -> StudyConfig {
     StudyConfig {
         recipe: "two_mode".into(),
         preset: Preset::Tiny,
         // At 1,500 steps value conditioning opened the drawer in every episode on 8 of 9 seeds
-        // and in 70% on seed 1; at 3,000 on all nine (`reinbot bench two-mode --steps`).
+        // and in 70% on seed 1; at 3,000 on all nine (`reinbot-lab run two_mode --steps`).
         pretrain_steps: 3000,
         finetune_steps: 0,
         batch: 16,
@@ -48,7 +48,9 @@ fn value_conditioning_picks_the_succeeding_mode_where_imitation_cannot() {
         "ReinboT (sparse, hidden)",
         "ReinboT (sparse, value)",
     ];
-    let rows: Vec<Row> = two_mode_rows()
+    let rows: Vec<Row> = Study::load("two_mode")
+        .unwrap()
+        .rows
         .into_iter()
         .filter(|r| names.contains(&r.name.as_str()))
         .collect();

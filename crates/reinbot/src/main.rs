@@ -3,17 +3,13 @@
 // The doc comments here are `--help` text for clap, written for a terminal, not rustdoc.
 #![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 
-mod bench_cmd;
-mod bench_model_cmd;
 mod data_cmd;
 mod eval_cmd;
 mod inspect_cmd;
 mod model_cmd;
-mod python_peer;
 mod reward_cmd;
 mod serve_cmd;
 mod sim_cmd;
-mod study;
 mod train_cmd;
 mod viz_cmd;
 
@@ -30,6 +26,8 @@ struct Cli {
     command: Command,
 }
 
+// Made once per process: the size of its largest variant costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// The built-in tabletop simulator: render scenes, run scripted experts, benchmark.
@@ -56,7 +54,7 @@ enum Command {
     /// The whole pipeline on the built-in simulator: collect mixed-quality data, reward it,
     /// train ReinboT and GR-1 on it (tiny, proprio + language), evaluate both on 50 CALVIN
     /// chains, print the comparison (about 4 minutes on 2 cores after the build; writes runs/demo/).
-    Demo(study::StudyArgs),
+    Demo(reinbot_study::cli::StudyArgs),
     /// Evaluate a policy on CALVIN-protocol chains in the built-in simulator.
     Eval(eval_cmd::EvalArgs),
     /// Serve a policy over openpi's websocket + msgpack-numpy protocol (robots, simulators).
@@ -64,19 +62,13 @@ enum Command {
     /// The network: parameter summary, pretrained text encoder.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
-    /// Benchmarks (each reports ratios against a baseline run in the same command).
-    #[command(subcommand)]
-    Bench(bench_cmd::BenchCommand),
 }
 
 /// Lets a closed stdout end the process quietly, as `ls | head` does: Rust ignores SIGPIPE, so
 /// `reinbot … | head` would otherwise panic in `println!`. The server keeps ignoring it, so a
 /// robot that hangs up is an error on that connection, not the end of the server.
 fn default_sigpipe(command: &Command) {
-    let serves = matches!(
-        command,
-        Command::Serve(_) | Command::Bench(bench_cmd::BenchCommand::Serve { .. })
-    );
+    let serves = matches!(command, Command::Serve(_));
     if !serves {
         // SAFETY: called once at start-up, before any thread is spawned; SIG_DFL is a valid
         // disposition for SIGPIPE.
@@ -108,14 +100,11 @@ fn main() -> anyhow::Result<()> {
         Command::Train(args) => train_cmd::run(args),
         Command::Plot(args) => train_cmd::plot(args),
         Command::Eval(args) => eval_cmd::run(args),
-        Command::Demo(args) => study::study(
-            "reinbot demo: ReinboT vs GR-1 on mixed-quality data",
-            reinbot_study::demo_rows(),
-            &args,
-            "runs/demo",
-        ),
+        Command::Demo(args) => {
+            reinbot_study::cli::run_table(&reinbot_study::Study::load("demo")?, &args)?;
+            Ok(())
+        }
         Command::Serve(args) => serve_cmd::run(args),
         Command::Model(cmd) => model_cmd::run(cmd),
-        Command::Bench(cmd) => bench_cmd::run(cmd),
     }
 }

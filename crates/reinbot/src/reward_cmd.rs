@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use reinbot_reward::dataset::{bench, reward_dataset, summarise};
+use reinbot_reward::dataset::{reward_dataset, summarise};
 use reinbot_reward::metrics::{mse, ssim};
 use reinbot_reward::orb::{OrbConfig, orb_match};
 use reinbot_reward::reward::RewardConfig;
@@ -66,38 +66,6 @@ pub enum RewardCommand {
         #[arg(long)]
         json: bool,
     },
-    /// Reward-pass throughput (frames/s) on one thread and on all of them, with the config the
-    /// dataset's rewards were made with (else the paper's); `--compare-python` times
-    /// scikit-image's SSIM and MSE and OpenCV's ORB on the same frames in the same command.
-    Bench(RewardBenchArgs),
-}
-
-#[derive(Args)]
-pub struct RewardBenchArgs {
-    /// A dataset with cameras; `--compare-python` needs it rewarded (it reads the sub-goals).
-    dir: PathBuf,
-    /// The first this many episodes.
-    #[arg(long, default_value_t = 40)]
-    episodes: usize,
-    /// Also run the Python reference (`bench/reward_reference/reference.py`) on the same frames,
-    /// one thread, and print the per-core ratio.
-    #[arg(long)]
-    compare_python: bool,
-    /// Python with scikit-image, OpenCV and pyarrow (`bench/reward_reference/setup.sh` makes it).
-    #[arg(
-        long,
-        env = "REINBOT_REFERENCE_PYTHON",
-        default_value = "bench/reward_reference/.venv/bin/python"
-    )]
-    python: PathBuf,
-    /// The reference script.
-    #[arg(long, default_value = "bench/reward_reference/reference.py")]
-    reference: PathBuf,
-    /// Timed passes of each side; the fastest counts.
-    #[arg(long, default_value_t = 2)]
-    repeats: usize,
-    #[arg(long)]
-    json: bool,
 }
 
 fn load_png(path: &Path) -> Result<reinbot_core::Image> {
@@ -106,20 +74,12 @@ fn load_png(path: &Path) -> Result<reinbot_core::Image> {
         .map_err(|e| anyhow::anyhow!("{}: not a readable PNG: {e}", path.display()))
 }
 
+/// The reward config at `path`, else the paper's.
 pub fn load_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
-    match path {
-        None => Ok(RewardConfig::default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading reward config {}", p.display()))?;
-            toml::from_str(&text).with_context(|| {
-                format!(
-                    "parsing reward config {} (fields of RewardConfig)",
-                    p.display()
-                )
-            })
-        }
-    }
+    Ok(match path {
+        None => RewardConfig::default(),
+        Some(p) => RewardConfig::from_toml_file(p)?,
+    })
 }
 
 /// Which of the sub-goal fields taken from the embodiment (`subgoals.joints`,
@@ -198,10 +158,9 @@ pub fn run(args: RewardArgs) -> Result<()> {
                 );
             }
         }
-        Some(RewardCommand::Bench(args)) => bench_cmd(&args)?,
         None => {
             let dir = args.dir.context(
-                "give a dataset directory (`reinbot reward DIR`) or a subcommand (compare, bench)",
+                "give a dataset directory (`reinbot reward DIR`) or a subcommand (compare)",
             )?;
             // Without --config, rewards already in the dataset keep the config they were made
             // with (so --summary or --plot never silently recompute them with the defaults).
@@ -407,84 +366,4 @@ fn plot(dir: &Path, e: usize, out: &Path, cfg: &RewardConfig) -> Result<Vec<Path
     let hist_path = out.join("rtg_by_source.png");
     reinbot_core::image::write_png(&hist_path, &hist)?;
     Ok(vec![ep_path, hist_path])
-}
-
-/// What the Python reference prints with `--json` (the fields compared).
-#[derive(serde::Deserialize, serde::Serialize)]
-struct ReferenceReport {
-    frames: usize,
-    frames_per_s: f64,
-    versions: serde_json::Value,
-}
-
-fn run_reference(args: &RewardBenchArgs) -> Result<ReferenceReport> {
-    crate::python_peer::Peer {
-        flag: "--compare-python",
-        name: "Python reference",
-        script_flag: "--reference",
-        setup: "bench/reward_reference/setup.sh",
-    }
-    .run(
-        &args.python,
-        &args.reference,
-        &[
-            args.dir.display().to_string(),
-            "--episodes".into(),
-            args.episodes.to_string(),
-            "--repeats".into(),
-            args.repeats.max(1).to_string(),
-            "--json".into(),
-        ],
-    )
-}
-
-fn bench_cmd(args: &RewardBenchArgs) -> Result<()> {
-    let cfg = reinbot_reward::dataset::recorded(&args.dir).unwrap_or_default();
-    let fastest = |threads: usize| -> Result<(usize, f64)> {
-        let mut best = (0, 0.0f64);
-        for _ in 0..args.repeats.max(1) {
-            let (frames, rate) = bench(&args.dir, &cfg, threads, args.episodes)
-                .with_context(|| format!("reward bench on {}", args.dir.display()))?;
-            best = (frames, best.1.max(rate));
-        }
-        Ok(best)
-    };
-    let (frames, one) = fastest(1)?;
-    let threads = rayon::current_num_threads();
-    let (_, all) = fastest(threads)?;
-    let reference = if args.compare_python {
-        let r = run_reference(args)?;
-        anyhow::ensure!(
-            r.frames == frames,
-            "the Python reference read {} frames where reinbot read {frames}: not the same episodes",
-            r.frames
-        );
-        Some(r)
-    } else {
-        None
-    };
-    if args.json {
-        let v = serde_json::json!({
-            "frames": frames, "frames_per_s_1_thread": one, "threads": threads,
-            "frames_per_s_all_threads": all, "speedup": all / one,
-            "python": reference.as_ref().map(|r| serde_json::json!({
-                "frames_per_s_1_thread": r.frames_per_s, "versions": r.versions,
-                "ratio_1_thread": one / r.frames_per_s,
-            })),
-        });
-        println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
-    }
-    println!(
-        "reward pass over {frames} frames: {one:.0} frames/s on 1 thread, {all:.0} frames/s on {threads} ({:.2}x)",
-        all / one
-    );
-    if let Some(r) = reference {
-        println!(
-            "scikit-image + OpenCV (same frames, 1 thread): {:.0} frames/s; reinbot per core: {:.2}x",
-            r.frames_per_s,
-            one / r.frames_per_s
-        );
-    }
-    Ok(())
 }

@@ -1,4 +1,4 @@
-//! `reinbot bench model`: the network's training step and control step per preset, and, with
+//! `reinbot-lab bench model`: the network's training step and control step per preset, and, with
 //! `--compare-torch`, the same benchmark of its PyTorch twin (`bench/torch_twin/twin.py`) run in
 //! the same command, with the speed ratio.
 

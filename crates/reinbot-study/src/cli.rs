@@ -1,13 +1,15 @@
-//! The flags of the studies (`reinbot demo`, `reinbot bench table1|table2|fig5|two-mode`) and their
-//! printing; the work is `reinbot_study::run_study`.
+//! The flags of the studies (`reinbot demo`, `reinbot-lab run STUDY`) and their printing; the
+//! work is [`crate::run_study`]. With the `clap` feature.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Result;
 use clap::Args;
 use reinbot_core::{ChunkExecution, Preset, RewardPreset, SceneName};
 use reinbot_reward::reward::RewardConfig;
-use reinbot_study::{Row, StudyConfig, run_seeded_study, run_study};
+
+use crate::{Row, StudyConfig, StudyError, run_seeded_study, run_study};
+
+type Result<T> = std::result::Result<T, StudyError>;
 
 #[derive(Args, Clone)]
 pub struct StudyArgs {
@@ -112,19 +114,19 @@ impl StudyArgs {
             gifs: 2,
             command: std::env::args().collect::<Vec<_>>().join(" "),
             rewards: match &self.reward_config {
-                Some(_) => crate::reward_cmd::load_config(&self.reward_config)?,
+                Some(path) => RewardConfig::from_toml_file(path)?,
                 None => RewardConfig::preset(self.rewards),
             },
         })
     }
 }
 
-/// Runs the rows `--rows` selects, writing under `--out` (default `default_out`), and prints
-/// the table.
-pub fn study(title: &str, rows: Vec<Row>, args: &StudyArgs, default_out: &str) -> Result<()> {
-    let rows = select_rows(rows, &args.rows)?;
-    let out = args.out.clone().unwrap_or_else(|| default_out.into());
-    run_rows(title, &rows, &args.config()?, &args.seeds, Path::new(&out))
+/// Runs the rows of `study` that `--rows` selects, writing under `--out` (default the
+/// study's), and prints the table.
+pub fn run_table(study: &crate::Study, args: &StudyArgs) -> Result<()> {
+    let rows = select_rows(study.rows.clone(), &args.rows)?;
+    let out = args.out.clone().unwrap_or_else(|| study.out.clone());
+    run_rows(&study.title, &rows, &args.config()?, &args.seeds, &out)
 }
 
 /// The rows whose name contains one of `patterns` (`--rows`); an error listing every row's
@@ -132,11 +134,11 @@ pub fn study(title: &str, rows: Vec<Row>, args: &StudyArgs, default_out: &str) -
 pub fn select_rows(rows: Vec<Row>, patterns: &Option<String>) -> Result<Vec<Row>> {
     let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
     let patterns = row_patterns(patterns.as_deref().unwrap_or(""), &names);
-    reinbot_study::rows::select(rows, &patterns).ok_or_else(|| {
-        anyhow::anyhow!(
+    crate::rows::select(rows, &patterns).ok_or_else(|| {
+        StudyError::Config(format!(
             "--rows {patterns:?} matches none of the rows: {}",
             names.join("; ")
-        )
+        ))
     })
 }
 
@@ -178,12 +180,12 @@ pub fn run_rows(
     Ok(())
 }
 
-/// `reinbot bench two-mode`: return conditioning where imitation fails most of the time.
+/// `reinbot-lab run two_mode`: return conditioning where imitation fails most of the time.
 #[derive(Args, Clone)]
 pub struct TwoModeArgs {
-    /// Output folder (dataset, runs, tables).
-    #[arg(long, default_value = "runs/two-mode")]
-    pub out: PathBuf,
+    /// Output folder (dataset, runs, tables) [default: the study's].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Data recipe (the built-in `two_mode`: open_drawer, 12 clean demos and 20 that run the
     /// closing motion, all annotated).
     #[arg(long, default_value = "two_mode")]
@@ -238,6 +240,10 @@ mod tests {
     use super::*;
     use clap::Parser;
 
+    fn table1() -> Vec<Row> {
+        crate::Study::load("table1").unwrap().rows
+    }
+
     #[derive(Parser)]
     struct Cli {
         #[command(flatten)]
@@ -272,7 +278,7 @@ mod tests {
         );
         assert!(parse(&["--rewards", "paper", "--reward-config", "x.toml"]).is_err());
         std::fs::write(&file, "weights = \"heavy\"\n").unwrap();
-        let err = format!("{:#}", from_file.study.config().unwrap_err());
+        let err = from_file.study.config().unwrap_err().to_string();
         assert!(
             err.contains("rewards.toml") && err.contains("RewardConfig"),
             "{err}"
@@ -281,10 +287,7 @@ mod tests {
 
     #[test]
     fn row_patterns_split_on_semicolons_or_commas_unless_the_whole_argument_names_a_row() {
-        let names: Vec<String> = reinbot_study::table1_rows()
-            .into_iter()
-            .map(|r| r.name)
-            .collect();
+        let names: Vec<String> = table1().into_iter().map(|r| r.name).collect();
         assert_eq!(row_patterns("GR-1,full)", &names), ["GR-1", "full)"]);
         assert_eq!(
             row_patterns("GR-1 (all; (dense, full) ;", &names),
@@ -295,13 +298,9 @@ mod tests {
             row_patterns("(dense, full, success)", &names),
             ["(dense, full, success)"]
         );
-        let rows = select_rows(
-            reinbot_study::table1_rows(),
-            &Some("(dense, full);(sparse, value)".into()),
-        )
-        .unwrap();
+        let rows = select_rows(table1(), &Some("(dense, full);(sparse, value)".into())).unwrap();
         let names: Vec<&str> = rows.iter().map(|r| r.name.as_str()).collect();
         assert_eq!(names, ["ReinboT (dense, full)", "ReinboT (sparse, value)"]);
-        assert!(select_rows(reinbot_study::table1_rows(), &Some("nothing".into())).is_err());
+        assert!(select_rows(table1(), &Some("nothing".into())).is_err());
     }
 }

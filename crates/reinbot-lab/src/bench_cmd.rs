@@ -1,29 +1,15 @@
-//! `reinbot bench …`: benchmarks that report ratios against a baseline run in the same command.
+//! `reinbot-lab bench …`: benchmarks that report ratios against a baseline run in the same
+//! command, and the measurements of the reward pipeline (sub-goals, returns).
+
+use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Subcommand;
 use reinbot_core::Preset;
-
-use crate::study::study;
+use reinbot_reward::reward::RewardConfig;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
-    /// Table 1: GR-1, RWR and ReinboT under the reward modes, trained and evaluated on one
-    /// mixed dataset (writes table.md / table.json under --out, default runs/table1).
-    Table1(crate::study::StudyArgs),
-    /// Table 2: ReinboT without each reward component and without the RTG branch.
-    Table2(crate::study::StudyArgs),
-    /// Fig. 3: ReinboT (dense, full) under the RTG loss weight λ = 1e-4 … 1e-1 at m = 0.9 and
-    /// the expectile m = 0.5 … 0.99 at λ = 1e-3: average length and the RTG head's held-out R²
-    /// (fig3.md, fig3.png under --out, default runs/fig3; --seeds default: --seed alone).
-    Fig3(crate::study::StudyArgs),
-    /// Fig. 5: ReinboT trained with expectile m = 0.5, 0.7, 0.9, 0.99; their predicted RTG
-    /// against the dataset's in one histogram (runs/fig5/rtg_predicted_vs_data.png).
-    Fig5(crate::study::StudyArgs),
-    /// Return conditioning where imitation must fail: from the same start and instruction 12
-    /// demos open the drawer and 20 run the closing motion. GR-1 against ReinboT with the
-    /// paper's `hidden` and our `value` conditioning, sparse and dense returns, seeds 0, 1, 2.
-    TwoMode(crate::study::TwoModeArgs),
     /// The sub-goal detector against the simulator experts' recorded phase boundaries, at
     /// each action-noise level: precision and recall within --tol steps, for the config's
     /// rule (default: ARM's) beside the noise-robust one.
@@ -127,56 +113,22 @@ pub enum BenchCommand {
     /// Train-step and batch-1 inference time of the network per preset (CPU), with the cores
     /// busy and peak memory; `--compare-torch` runs the PyTorch twin in the same command.
     Model(crate::bench_model_cmd::ModelArgs),
+    /// Reward-pass throughput (frames/s) on one thread and on all of them, with the config the
+    /// dataset's rewards were made with (else the paper's); `--compare-python` times
+    /// scikit-image's SSIM and MSE and OpenCV's ORB on the same frames in the same command.
+    Reward(crate::reward_bench::RewardBenchArgs),
+}
+
+/// The reward config at `path`, else the paper's.
+fn reward_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
+    Ok(match path {
+        None => RewardConfig::default(),
+        Some(p) => RewardConfig::from_toml_file(p)?,
+    })
 }
 
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
-        BenchCommand::Table1(args) => study(
-            "Table 1: mixed-quality data, CALVIN-protocol chains",
-            reinbot_study::table1_rows(),
-            &args,
-            "runs/table1",
-        ),
-        BenchCommand::Fig3(args) => {
-            let rows = crate::study::select_rows(reinbot_study::fig3_rows(), &args.rows)?;
-            let cfg = args.config()?;
-            let seeds = if args.seeds.is_empty() {
-                vec![cfg.seed]
-            } else {
-                args.seeds.clone()
-            };
-            let out = args.out.clone().unwrap_or_else(|| "runs/fig3".into());
-            let o = reinbot_study::run_fig3(&rows, &cfg, &seeds, &out)?;
-            println!("{}", o.markdown);
-            println!(
-                "{:.0} s; fig3.md, fig3.png and each seed's runs in {}",
-                o.seconds,
-                out.display()
-            );
-            Ok(())
-        }
-        BenchCommand::Fig5(args) => study(
-            "Fig. 5: ReinboT under several expectiles m",
-            reinbot_study::fig5_rows(),
-            &args,
-            "runs/fig5",
-        ),
-        BenchCommand::TwoMode(args) => {
-            let rows = crate::study::select_rows(reinbot_study::two_mode_rows(), &args.rows)?;
-            crate::study::run_rows(
-                "Return conditioning on two-mode data (succeed or fail from the same start)",
-                &rows,
-                &args.config(),
-                &args.seeds,
-                &args.out,
-            )
-        }
-        BenchCommand::Table2(args) => study(
-            "Table 2: reward ablations",
-            reinbot_study::table2_rows(),
-            &args,
-            "runs/table2",
-        ),
         BenchCommand::Subgoals {
             noise,
             per_task,
@@ -187,7 +139,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             json,
         } => {
             let rules = [
-                ("config", crate::reward_cmd::load_config(&config)?.subgoals),
+                ("config", reward_config(&config)?.subgoals),
                 (
                     "noise_robust",
                     reinbot_reward::subgoal::SubgoalConfig::noise_robust(),
@@ -242,7 +194,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             };
             let rewards = match rewards {
                 Some(preset) => reinbot_reward::reward::RewardConfig::preset(preset),
-                None => crate::reward_cmd::load_config(&config)?,
+                None => reward_config(&config)?,
             };
             let table = reinbot_study::returns::rank_returns(
                 &tasks,
@@ -423,5 +375,6 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             Ok(())
         }
         BenchCommand::Model(args) => crate::bench_model_cmd::run(args),
+        BenchCommand::Reward(args) => crate::reward_bench::run(&args),
     }
 }
