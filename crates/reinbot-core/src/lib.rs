@@ -10,6 +10,7 @@
 //! - [`processor`]: raw robot values ↔ the network's normalised inputs and outputs.
 //! - [`shard`]: one part of a job that is parallel by episode (`--shard I/N`).
 
+pub mod cameras;
 pub mod columns;
 pub mod embodiment;
 pub mod image;
@@ -18,6 +19,7 @@ pub mod processor;
 pub mod shard;
 pub mod vocab;
 
+pub use cameras::CameraChoice;
 pub use embodiment::{CameraInput, Embodiment, EmbodimentError, Gripper};
 pub use image::Image;
 pub use processor::Processor;

@@ -8,6 +8,7 @@
 use std::path::Path;
 
 use reinbot_core::Image;
+use reinbot_core::columns::{GRIPPER_CAMERA, STATIC_CAMERA};
 use serde::Serialize;
 
 use crate::DataError;
@@ -244,8 +245,8 @@ fn read_range(
         SUCCESS.into(),
         Column::Bool((0..n).map(|t| t == n - 1 && success).collect()),
     );
-    ep.images.insert("observation.images.static".into(), stat);
-    ep.images.insert("observation.images.gripper".into(), grip);
+    ep.images.insert(STATIC_CAMERA.into(), stat);
+    ep.images.insert(GRIPPER_CAMERA.into(), grip);
     Ok(ep)
 }
 

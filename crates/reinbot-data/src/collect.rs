@@ -106,7 +106,7 @@ pub struct PolicyRollouts {
     pub batch: usize,
     /// Model camera keys it sees, or `["none"]` for proprio + language (empty: every camera).
     #[serde(default)]
-    pub cameras: Vec<String>,
+    pub cameras: reinbot_core::CameraChoice,
     /// Where it acts (the paper: the evaluation scene D).
     #[serde(default = "default_rollout_scene")]
     pub scene: SceneName,
@@ -185,119 +185,39 @@ fn default_annotated() -> Vec<Source> {
     vec![Source::Expert]
 }
 
+/// The built-in recipes: the files in `recipes/` of these names.
+const BUILT_IN_RECIPES: [(&str, &str); 6] = [
+    ("tiny", include_str!("../../../recipes/tiny.toml")),
+    ("demo", include_str!("../../../recipes/demo.toml")),
+    (
+        "articulated",
+        include_str!("../../../recipes/articulated.toml"),
+    ),
+    ("two_mode", include_str!("../../../recipes/two_mode.toml")),
+    ("calvin", include_str!("../../../recipes/calvin.toml")),
+    ("paper", include_str!("../../../recipes/paper.toml")),
+];
+
 impl Recipe {
     /// A built-in recipe: `demo` (the one-command demo's mixed data), `tiny` (tests),
     /// `articulated` (the articulated-object tasks), `two_mode` (succeed or fail from the same
-    /// start), `paper` (about 50 annotated demos per task, as in the paper's setting).
+    /// start), `calvin` (the paper's CALVIN setting at 2-core size), `paper` (about 50
+    /// annotated demos per task). Each is the file of its name in `recipes/`, compiled in.
     pub fn builtin(name: &str) -> Option<Recipe> {
-        let base = Recipe {
-            seed: 0,
-            sim: SimConfig::default(),
-            scenes: Vec::new(),
-            low_quality_scenes: Vec::new(),
-            tasks: Vec::new(),
-            expert_per_task: 0,
-            sloppiness: default_sloppiness(),
-            noisy_per_task: 0,
-            noise_levels: default_noise_levels(),
-            failed_per_task: 0,
-            failure_modes: default_failure_modes(),
-            expert_chains: 0,
-            play_chains: 0,
-            play_episode_len: default_play_len(),
-            annotated: default_annotated(),
-            policy_rollouts: None,
-        };
-        match name {
-            "tiny" => Some(Recipe {
-                tasks: vec![
-                    "open_drawer".into(),
-                    "turn_on_led".into(),
-                    "lift_red_block_table".into(),
-                ],
-                expert_per_task: 2,
-                noisy_per_task: 1,
-                noise_levels: vec![0.1, 0.5],
-                play_chains: 1,
-                play_episode_len: 60,
-                ..base
-            }),
-            // `reinbot demo`'s mixed-quality data (recipes/demo.toml is this recipe written out):
-            // the articulated-object tasks, annotated clean demos from the home pose and from
-            // expert chains (so later tasks of a chain start where policies meet them), and,
-            // without instructions, noisy rollouts, scripted failures of every mode and play.
-            "demo" => Some(Recipe {
-                tasks: reinbot_sim::tasks::ARTICULATED.map(String::from).to_vec(),
-                expert_per_task: 4,
-                expert_chains: 12,
-                sloppiness: 0.2,
-                noisy_per_task: 2,
-                failed_per_task: 2,
-                play_chains: 10,
-                ..base
-            }),
-            // The articulated-object tasks only (chains of five from them exist); a small mix for
-            // studies that must fit CPU hours. recipes/articulated.toml is this recipe written out.
-            "articulated" => Some(Recipe {
-                tasks: reinbot_sim::tasks::ARTICULATED.map(String::from).to_vec(),
-                expert_per_task: 10,
-                sloppiness: 0.2,
-                noisy_per_task: 4,
-                play_chains: 20,
-                ..base
-            }),
-            // Return conditioning's test bed: from the same kind of start and with the same
-            // instructions, 12 demonstrations open the drawer and 20 run the closing motion
-            // (which achieves nothing); all of them annotated. Imitation learns the mixture; a
-            // return-conditioned policy can pick the motion that succeeds. Not half and half:
-            // at 16 / 16 imitation already opened the drawer in 0.60 to 0.83 of the episodes
-            // (it leans to the opening motion), which left no room to tell the two apart.
-            "two_mode" => Some(Recipe {
-                tasks: vec!["open_drawer".into()],
-                expert_per_task: 12,
-                sloppiness: 0.2,
-                noise_levels: Vec::new(),
-                failed_per_task: 20,
-                failure_modes: vec![FailureMode::Sibling],
-                annotated: vec![Source::Expert, Source::Failed],
-                ..base
-            }),
-            // The paper's CALVIN setting at 2-core size (recipes/calvin.toml is this recipe
-            // written out): annotated clean demos and annotated windows of expert chains, and
-            // unannotated play, in scenes A, B and C over all tasks; as the low-quality part, a
-            // weak imitation policy trained briefly on them acts through chains in scene D under
-            // action noise 0.05 / 0.1 / 0.15, every subtask kept unannotated, failures included.
-            "calvin" => Some(Recipe {
-                scenes: vec![SceneName::A, SceneName::B, SceneName::C],
-                expert_per_task: 1,
-                expert_chains: 6,
-                sloppiness: 0.2,
-                play_chains: 6,
-                policy_rollouts: Some(PolicyRollouts {
-                    preset: Preset::Tiny,
-                    variant: Variant::Gr1,
-                    train_steps: 1500,
-                    batch: 32,
-                    cameras: vec!["none".into()],
-                    scene: SceneName::D,
-                    chains: 100,
-                    noise_levels: default_rollout_noise(),
-                    ep_len: 160,
-                }),
-                ..base
-            }),
-            "paper" => Some(Recipe {
-                expert_per_task: 50,
-                noisy_per_task: 10,
-                play_chains: 200,
-                ..base
-            }),
-            _ => None,
-        }
+        let (_, text) = BUILT_IN_RECIPES.iter().find(|(n, _)| *n == name)?;
+        // Compiled-in text, parsed by a test (`every_built_in_recipe_is_its_file`).
+        Some(Recipe::from_toml_str(text, &format!("recipes/{name}.toml")).expect("built-in recipe"))
     }
 
-    pub const BUILTIN: [&'static str; 6] =
-        ["tiny", "demo", "articulated", "two_mode", "calvin", "paper"];
+    pub const BUILTIN: [&'static str; 6] = {
+        let mut names = [""; 6];
+        let mut i = 0;
+        while i < BUILT_IN_RECIPES.len() {
+            names[i] = BUILT_IN_RECIPES[i].0;
+            i += 1;
+        }
+        names
+    };
 
     /// A built-in recipe by name, else a recipe TOML file.
     pub fn load(name_or_path: &str) -> Result<Recipe, DataError> {

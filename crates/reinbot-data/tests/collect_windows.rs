@@ -414,3 +414,13 @@ fn recipe_parts_are_collected_in_their_scenes_and_recorded_with_them() {
         .sum();
     assert_eq!(in_d, 2);
 }
+
+#[test]
+fn every_built_in_recipe_is_its_file() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes");
+    for name in Recipe::BUILTIN {
+        let file = Recipe::from_toml(&dir.join(format!("{name}.toml"))).unwrap();
+        assert_eq!(file, Recipe::builtin(name).unwrap(), "{name}");
+    }
+    assert!(Recipe::builtin("tinny").is_none());
+}

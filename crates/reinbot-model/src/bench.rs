@@ -18,7 +18,7 @@ use crate::parallel::{StepPlan, loss_and_gradients, usable_shards};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelBench {
-    pub preset: String,
+    pub preset: reinbot_core::Preset,
     pub trainable_params: usize,
     pub frozen_params: usize,
     pub batch: usize,
@@ -174,7 +174,7 @@ pub fn bench_model(
     let infer_ms = median(cached);
     let infer_reencode_ms = median(reencode);
     Ok(ModelBench {
-        preset: cfg.preset.name().into(),
+        preset: cfg.preset,
         trainable_params: summary.trainable_params,
         frozen_params: summary.frozen_params,
         batch,

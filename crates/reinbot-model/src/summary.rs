@@ -14,7 +14,7 @@ pub struct ModuleParams {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelSummary {
-    pub preset: String,
+    pub preset: reinbot_core::Preset,
     pub trainable_params: usize,
     pub frozen_params: usize,
     pub tokens_per_step: usize,
@@ -73,7 +73,7 @@ impl ReinboT {
             })
             .collect();
         ModelSummary {
-            preset: cfg.preset.name().into(),
+            preset: cfg.preset,
             trainable_params: modules.iter().map(|m| m.trainable).sum(),
             frozen_params: modules.iter().map(|m| m.frozen).sum(),
             tokens_per_step: cfg.layout().tokens_per_step(),

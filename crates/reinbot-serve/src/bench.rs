@@ -18,7 +18,7 @@ use crate::{ServeConfig, ServeError, Server};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct LatencyBench {
-    pub preset: String,
+    pub preset: reinbot_core::Preset,
     pub clients: usize,
     pub requests_per_client: usize,
     pub p50_ms: f64,
@@ -143,7 +143,7 @@ pub fn bench_latency(
     let p50 = percentile(&mut all, 0.5);
     let p99 = percentile(&mut all, 0.99);
     Ok(LatencyBench {
-        preset: preset.name().into(),
+        preset,
         clients,
         requests_per_client: requests,
         p50_ms: p50,

@@ -22,7 +22,7 @@ use crate::{ServeConfig, ServeError, Server};
 /// What [`soak`] measured.
 #[derive(Debug, Clone, Serialize)]
 pub struct SoakReport {
-    pub preset: String,
+    pub preset: reinbot_core::Preset,
     pub clients: usize,
     pub requests_per_client: usize,
     pub valid_sent: usize,
@@ -277,7 +277,7 @@ pub fn soak(
     let p50 = percentile(&mut total.latencies_ms, 0.5);
     let p99 = percentile(&mut total.latencies_ms, 0.99);
     Ok(SoakReport {
-        preset: preset.name().into(),
+        preset,
         clients,
         requests_per_client: requests,
         valid_sent: total.valid_sent,

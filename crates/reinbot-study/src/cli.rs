@@ -71,8 +71,8 @@ pub struct StudyArgs {
     /// Cameras the networks use: `none` (proprio + language; the simulator's drawer, door,
     /// button and switch stay where they are) or comma-separated keys, e.g.
     /// `observation.images.static,observation.images.gripper` (CPU hours per row).
-    #[arg(long, value_delimiter = ',', default_value = "none")]
-    pub cameras: Vec<String>,
+    #[arg(long, default_value = "none")]
+    pub cameras: reinbot_core::CameraChoice,
     /// The networks also read the scene-state token (the dataset's
     /// `observation.environment_state`; `train --scene-state`).
     #[arg(long)]
@@ -223,7 +223,7 @@ impl TwoModeArgs {
             chains: self.episodes,
             chain_len: 1,
             envs: 10,
-            cameras: vec!["none".into()],
+            cameras: reinbot_core::CameraChoice::NoVision,
             // The paper's reward: value conditioning 1.00 here, 0.67 under `ranked`.
             rewards: RewardConfig::default(),
             force: self.force,

@@ -97,7 +97,7 @@ pub struct StudyConfig {
     /// Collect and evaluate these tasks only (empty: the recipe's).
     pub tasks: Vec<String>,
     /// Cameras the networks use (model camera keys, or `none`; empty: all the dataset has).
-    pub cameras: Vec<String>,
+    pub cameras: reinbot_core::CameraChoice,
     /// Whether the networks read the scene-state token (`train --scene-state`).
     #[serde(default)]
     pub scene_state: bool,
@@ -132,7 +132,7 @@ impl Default for StudyConfig {
             envs: 10,
             execution: ChunkExecution::Ensemble,
             tasks: Vec::new(),
-            cameras: vec!["none".into()],
+            cameras: reinbot_core::CameraChoice::NoVision,
             scene_state: false,
             force: false,
             progress: false,
@@ -297,11 +297,7 @@ pub(crate) fn settings(cfg: &StudyConfig) -> String {
     format!(
         "preset `{}`, cameras {}{}, recipe `{}`, rewards `{}`, pre-training {} + fine-tuning {} steps at batch {}, {} chains of {} in scene {}, EP_LEN {}, execution `{}`",
         cfg.preset,
-        if cfg.cameras.is_empty() {
-            "all".to_string()
-        } else {
-            cfg.cameras.join(", ")
-        },
+        cfg.cameras,
         if cfg.scene_state {
             " + scene-state token"
         } else {

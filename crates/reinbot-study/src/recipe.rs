@@ -141,9 +141,7 @@ fn train_weak_policy(
     cfg.optim.max_steps = Some(plan.train_steps);
     cfg.optim.batch = plan.batch;
     cfg.fit_to_dataset(&LeRobotDataset::open(demos)?)?;
-    if !plan.cameras.is_empty() {
-        cfg.use_cameras(&plan.cameras)?;
-    }
+    cfg.use_cameras(&plan.cameras)?;
     let s = train(
         &cfg,
         &TrainOptions {

@@ -40,9 +40,7 @@ fn stage_config(
 fn fitted(mut t: TrainConfig, cfg: &StudyConfig, data: &Path) -> Result<TrainConfig, StudyError> {
     let ds = LeRobotDataset::open(data)?;
     t.fit_to_dataset(&ds)?;
-    if !cfg.cameras.is_empty() {
-        t.use_cameras(&cfg.cameras)?;
-    }
+    t.use_cameras(&cfg.cameras)?;
     if cfg.scene_state {
         t.use_scene_state(&ds)?;
     }

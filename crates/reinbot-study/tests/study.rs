@@ -21,7 +21,7 @@ fn a_two_row_study_trains_evaluates_and_writes_its_table() {
         chain_len: 1,
         envs: 3,
         execution: ChunkExecution::Ensemble,
-        cameras: vec!["none".into()],
+        cameras: reinbot_core::CameraChoice::NoVision,
         gifs: 1,
         ..StudyConfig::default()
     };

@@ -22,7 +22,7 @@ fn config() -> StudyConfig {
         chains: 40,
         chain_len: 1,
         envs: 10,
-        cameras: vec!["none".into()],
+        cameras: reinbot_core::CameraChoice::NoVision,
         gifs: 0,
         rewards: reinbot_reward::reward::RewardConfig::default(),
         ..StudyConfig::default()

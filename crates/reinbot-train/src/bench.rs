@@ -13,7 +13,7 @@ use crate::run::{TrainOptions, train};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct TrainBench {
-    pub preset: String,
+    pub preset: reinbot_core::Preset,
     pub batch: usize,
     pub steps: usize,
     /// Trainable ViT (the default for tiny/small): every frame through the ViT and backward.
@@ -75,7 +75,7 @@ pub fn bench_train(
     let (uncached, _) = run(true, false, shards, "uncached")?;
     let (cached, _) = run(true, true, shards, "cached")?;
     Ok(TrainBench {
-        preset: preset.name().into(),
+        preset,
         batch,
         steps,
         samples_per_s_trainable_vit: trainable,

@@ -3,10 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use reinbot_core::Embodiment;
 use reinbot_core::vocab::{
     CameraRole, PerComponent, Preset, RewardComponent, RewardMode, RtgScale, RwrWeighting, Source,
 };
+use reinbot_core::{CameraChoice, Embodiment};
 pub use reinbot_core::{Stage, Variant};
 use reinbot_model::{ModelConfig, PresetSpec};
 use serde::{Deserialize, Serialize};
@@ -177,15 +177,19 @@ impl TrainConfig {
         }
     }
 
-    /// Keeps only the cameras named in `keys` (dataset keys, or their last part: `corner` for
-    /// `observation.images.corner`; `none` alone keeps none), in the dataset's order. Call it after
-    /// [`Self::fit_to_dataset`]. A network without cameras has no vision encoder and no image
-    /// decoder: it acts from proprioception and language.
-    pub fn use_cameras(&mut self, keys: &[String]) -> Result<(), TrainError> {
-        let none = keys.len() == 1 && keys[0] == "none";
+    /// Keeps only the cameras `choice` names (dataset keys, or their last part: `corner` for
+    /// `observation.images.corner`), in the dataset's order; `All` keeps every one. Call it
+    /// after [`Self::fit_to_dataset`]. A network without cameras has no vision encoder and no
+    /// image decoder: it acts from proprioception and language.
+    pub fn use_cameras(&mut self, choice: &CameraChoice) -> Result<(), TrainError> {
+        let keys: &[String] = match choice {
+            CameraChoice::All => return Ok(()),
+            CameraChoice::NoVision => &[],
+            CameraChoice::Keys(keys) => keys,
+        };
         let known: Vec<String> = self.model.cameras.iter().map(|c| c.key.clone()).collect();
         let mut chosen = Vec::new();
-        for k in keys.iter().filter(|_| !none) {
+        for k in keys {
             let full = known
                 .iter()
                 .find(|c| *c == k || c.rsplit('.').next() == Some(k.as_str()))

@@ -208,14 +208,17 @@ fn a_policy_without_cameras_trains_from_proprio_and_language() {
     let mut cfg = config(&tmp.path().join("blind"), 40);
     cfg.optim.batch = 8;
     let err = cfg
-        .use_cameras(&["observation.images.wrist".to_string()])
+        .use_cameras(&reinbot_core::CameraChoice::Keys(vec![
+            "observation.images.wrist".to_string(),
+        ]))
         .unwrap_err()
         .to_string();
     assert!(
         err.contains("observation.images.wrist") && err.contains("none"),
         "{err}"
     );
-    cfg.use_cameras(&["none".to_string()]).unwrap();
+    cfg.use_cameras(&reinbot_core::CameraChoice::NoVision)
+        .unwrap();
     assert!(cfg.model.cameras.is_empty() && cfg.model.image_decoder.is_none());
     let s = train(&cfg, &TrainOptions::default()).unwrap();
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
@@ -236,7 +239,8 @@ fn a_scene_state_token_is_trained_normalised_and_read_when_acting() {
     let tmp = tempfile::tempdir().unwrap();
     let mut cfg = config(&tmp.path().join("scene"), 40);
     cfg.optim.batch = 8;
-    cfg.use_cameras(&["none".to_string()]).unwrap();
+    cfg.use_cameras(&reinbot_core::CameraChoice::NoVision)
+        .unwrap();
     let ds = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset).unwrap();
     cfg.use_scene_state(&ds).unwrap();
     assert_eq!(cfg.model.embodiment.scene_dim, Some(24));

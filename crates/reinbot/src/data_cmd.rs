@@ -501,8 +501,8 @@ pub fn run_dataset(cmd: DatasetCommand) -> Result<()> {
                 let t = std::time::Instant::now();
                 for i in 0..n {
                     let w = loader.window((i * stride) % loader.len())?;
-                    std::hint::black_box(w.column("observation.state"));
-                    std::hint::black_box(w.chunks("action"));
+                    std::hint::black_box(w.column(reinbot_core::columns::STATE));
+                    std::hint::black_box(w.chunks(reinbot_core::columns::ACTION));
                 }
                 Ok(n as f64 / t.elapsed().as_secs_f64())
             };

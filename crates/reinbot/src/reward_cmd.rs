@@ -295,7 +295,7 @@ fn plot(dir: &Path, e: usize, out: &Path, cfg: &RewardConfig) -> Result<Vec<Path
     };
     let total: Vec<f32> = ep
         .columns
-        .get("next.reward")
+        .get(reinbot_core::columns::REWARD)
         .map(|c| (0..c.len()).map(|t| c.row(t)[0]).collect())
         .unwrap_or_default();
     let subgoals: Vec<usize> = match ep.columns.get(IS_SUBGOAL) {
@@ -310,8 +310,8 @@ fn plot(dir: &Path, e: usize, out: &Path, cfg: &RewardConfig) -> Result<Vec<Path
     let [j0, j1] = cfg.subgoals.joints;
     let state = ep
         .columns
-        .get("observation.state")
-        .context("no observation.state column")?;
+        .get(reinbot_core::columns::STATE)
+        .with_context(|| format!("no {} column", reinbot_core::columns::STATE))?;
     let joints: Vec<Vec<f32>> = (0..state.len())
         .map(|t| {
             let r = state.row(t);

@@ -27,8 +27,8 @@ pub struct TrainArgs {
     /// Cameras to use (comma-separated dataset keys or their last part, e.g. `corner`; `none`
     /// for a proprio + language policy without vision) [default: the embodiment's, which
     /// inferred is every camera the dataset has].
-    #[arg(long, value_delimiter = ',')]
-    cameras: Vec<String>,
+    #[arg(long)]
+    cameras: Option<reinbot_core::CameraChoice>,
     /// The robot's conventions (TOML: `reinbot dataset inspect DIR --write FILE` writes one)
     /// [default: the config's [embodiment], else the dataset's meta/embodiment.toml, else
     /// inferred from the data and printed].
@@ -86,8 +86,8 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
         .with_context(|| format!("opening the training data {}", cfg.data.dataset.display()))?;
     let resolved = cfg.fit_to_dataset(&ds)?;
     eprint!("{}", resolved.report(&cfg.data.dataset));
-    if !args.cameras.is_empty() {
-        cfg.use_cameras(&args.cameras)?;
+    if let Some(cameras) = &args.cameras {
+        cfg.use_cameras(cameras)?;
     }
     if args.scene_state {
         cfg.use_scene_state(&ds)?;
