@@ -111,7 +111,7 @@ pub struct AttentionConfig {
 ///
 /// ```
 /// use burn::prelude::*;
-/// use reinbot_model::attention::AttentionConfig;
+/// use reinbot_model::AttentionConfig;
 /// let device = Device::flex();
 /// let attn = AttentionConfig::new(16, 2).init(&device);
 /// let q = Tensor::<3>::zeros([2, 3, 16], &device);

@@ -39,7 +39,7 @@ pub struct BlockConfig {
 
 /// ```
 /// use burn::prelude::*;
-/// use reinbot_model::block::BlockConfig;
+/// use reinbot_model::BlockConfig;
 /// let device = Device::flex();
 /// let block = BlockConfig::new(16, 2).init(&device);
 /// let x = Tensor::<3>::zeros([2, 5, 16], &device);

@@ -38,8 +38,10 @@ mod text;
 mod vision;
 
 pub use allocator::keep_tensor_buffers;
+pub use attention::{Attention, AttentionConfig};
 pub use backbone::Backbone;
 pub use batch::{FrameInput, TrainBatch, synthetic_batch};
+pub use block::{Block, BlockConfig};
 pub use config::{BackboneConfig, ModelConfig};
 pub use cvae::ActionChunk;
 pub use layout::{Slot, TokenLayout};
