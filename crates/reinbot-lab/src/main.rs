@@ -36,36 +36,16 @@ enum Command {
     Bench(bench_cmd::BenchCommand),
 }
 
-/// Lets a closed stdout end the process quietly (`reinbot-lab list | head`); the serving
-/// benchmarks keep SIGPIPE ignored, so a client that hangs up is an error, not the end.
-fn default_sigpipe(command: &Command) {
-    let serves = matches!(
-        command,
-        Command::Bench(
-            bench_cmd::BenchCommand::Serve { .. } | bench_cmd::BenchCommand::Soak { .. }
-        )
-    );
-    if !serves {
-        // SAFETY: called once at start-up, before any thread is spawned; SIG_DFL is a valid
-        // disposition for SIGPIPE.
-        unsafe {
-            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-        }
-    }
-}
-
 fn main() -> anyhow::Result<()> {
-    use std::io::IsTerminal;
     reinbot_model::keep_tensor_buffers();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal())
-        .init();
+    reinbot_study::cli::init_logging();
     let cli = Cli::parse();
-    default_sigpipe(&cli.command);
+    // The serving benchmarks keep SIGPIPE ignored: a client that hangs up is an error there.
+    use bench_cmd::BenchCommand::{Serve, Soak};
+    reinbot_study::cli::default_sigpipe(matches!(
+        cli.command,
+        Command::Bench(Serve { .. } | Soak { .. })
+    ));
     match cli.command {
         Command::List(args) => run_cmd::list(&args),
         Command::Run(args) => run_cmd::run(&args),

@@ -11,6 +11,33 @@ use crate::{Row, StudyConfig, StudyError, run_seeded_study, run_study};
 
 type Result<T> = std::result::Result<T, StudyError>;
 
+/// Logs to standard error, filtered by `RUST_LOG` (default `info`), coloured on a terminal:
+/// how `reinbot` and `reinbot-lab` start.
+pub fn init_logging() {
+    use std::io::IsTerminal;
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+}
+
+/// Lets a closed stdout end the process quietly, as `ls | head` does: Rust ignores SIGPIPE, so
+/// `reinbot … | head` would otherwise panic in `println!`. A command that `serves` keeps
+/// ignoring it, so a client that hangs up is an error on that connection, not the end.
+/// Call it once at start-up, before any thread is spawned.
+pub fn default_sigpipe(serves: bool) {
+    if !serves {
+        // SAFETY: called once at start-up, before any thread is spawned; SIG_DFL is a valid
+        // disposition for SIGPIPE.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
+}
+
 #[derive(Args, Clone)]
 pub struct StudyArgs {
     /// Output folder (dataset, runs, tables, plots).

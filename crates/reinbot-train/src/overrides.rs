@@ -190,6 +190,12 @@ impl TrainOverrides {
         {
             return Err(unused(flag, variant, "only the RTG branch reads it"));
         }
+        if self.advantage_signal.is_some() && self.advantage_beta.is_none() {
+            return Err(TrainError::Config {
+                path: "--advantage-signal".into(),
+                message: "weights nothing without --advantage-beta; give both".into(),
+            });
+        }
         if variant == Variant::Gr1 && self.reward_mode.is_some() {
             return Err(unused("--reward-mode", variant, "GR-1 reads no return"));
         }
@@ -341,6 +347,15 @@ mod tests {
             ..Default::default()
         });
         assert!(e.contains("--rwr-weighting") && e.contains("rwr"), "{e}");
+        // A study row's TOML is not checked by clap's `requires`: apply refuses it itself.
+        let e = refused(TrainOverrides {
+            advantage_signal: Some(AdvantageSignal::Outcome),
+            ..Default::default()
+        });
+        assert!(
+            e.contains("--advantage-signal") && e.contains("--advantage-beta"),
+            "{e}"
+        );
         let e = refused(TrainOverrides {
             without: vec![5],
             ..Default::default()

@@ -64,32 +64,12 @@ enum Command {
     Model(model_cmd::ModelCommand),
 }
 
-/// Lets a closed stdout end the process quietly, as `ls | head` does: Rust ignores SIGPIPE, so
-/// `reinbot … | head` would otherwise panic in `println!`. The server keeps ignoring it, so a
-/// robot that hangs up is an error on that connection, not the end of the server.
-fn default_sigpipe(command: &Command) {
-    let serves = matches!(command, Command::Serve(_));
-    if !serves {
-        // SAFETY: called once at start-up, before any thread is spawned; SIG_DFL is a valid
-        // disposition for SIGPIPE.
-        unsafe {
-            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-        }
-    }
-}
-
 fn main() -> anyhow::Result<()> {
-    use std::io::IsTerminal;
     reinbot_model::keep_tensor_buffers();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal())
-        .init();
+    reinbot_study::cli::init_logging();
     let cli = Cli::parse();
-    default_sigpipe(&cli.command);
+    // The server keeps SIGPIPE ignored: a robot that hangs up ends its connection only.
+    reinbot_study::cli::default_sigpipe(matches!(cli.command, Command::Serve(_)));
     match cli.command {
         Command::Sim(cmd) => sim_cmd::run(cmd),
         Command::Collect(args) => data_cmd::run_collect(args),
