@@ -7,7 +7,7 @@
 //! parallel, written in a fixed order, so the same seed gives the same dataset whatever the
 //! number of workers.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,9 +44,9 @@ pub struct Recipe {
     /// `scenes`). The paper's low-quality data comes from the evaluation scene: `["D"]`.
     #[serde(default)]
     pub low_quality_scenes: Vec<SceneName>,
-    /// Task names to collect (empty: all).
+    /// Tasks to collect, by name (empty: all).
     #[serde(default)]
-    pub tasks: Vec<String>,
+    pub tasks: Vec<Task>,
     /// Annotated expert demos per task (noise 0).
     #[serde(default)]
     pub expert_per_task: usize,
@@ -185,53 +185,140 @@ fn default_annotated() -> Vec<Source> {
     vec![Source::Expert]
 }
 
-/// The built-in recipes: the files in `recipes/` of these names.
-const BUILT_IN_RECIPES: [(&str, &str); 6] = [
-    ("tiny", include_str!("../../../recipes/tiny.toml")),
-    ("demo", include_str!("../../../recipes/demo.toml")),
-    (
-        "articulated",
-        include_str!("../../../recipes/articulated.toml"),
-    ),
-    ("two_mode", include_str!("../../../recipes/two_mode.toml")),
-    ("calvin", include_str!("../../../recipes/calvin.toml")),
-    ("paper", include_str!("../../../recipes/paper.toml")),
-];
+/// A built-in recipe: the file of its name in `recipes/`, compiled in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BuiltInRecipe {
+    /// A few tasks and episodes, for tests.
+    Tiny,
+    /// The one-command demo's mixed data.
+    Demo,
+    /// The eight articulated-object tasks.
+    Articulated,
+    /// Succeed or fail from the same start.
+    TwoMode,
+    /// The paper's CALVIN setting at 2-core size.
+    Calvin,
+    /// About 50 annotated demos per task.
+    Paper,
+}
 
-impl Recipe {
-    /// A built-in recipe: `demo` (the one-command demo's mixed data), `tiny` (tests),
-    /// `articulated` (the articulated-object tasks), `two_mode` (succeed or fail from the same
-    /// start), `calvin` (the paper's CALVIN setting at 2-core size), `paper` (about 50
-    /// annotated demos per task). Each is the file of its name in `recipes/`, compiled in.
-    pub fn builtin(name: &str) -> Option<Recipe> {
-        let (_, text) = BUILT_IN_RECIPES.iter().find(|(n, _)| *n == name)?;
-        // Compiled-in text, parsed by a test (`every_built_in_recipe_is_its_file`).
-        Some(Recipe::from_toml_str(text, &format!("recipes/{name}.toml")).expect("built-in recipe"))
+impl BuiltInRecipe {
+    pub const ALL: [BuiltInRecipe; 6] = [
+        BuiltInRecipe::Tiny,
+        BuiltInRecipe::Demo,
+        BuiltInRecipe::Articulated,
+        BuiltInRecipe::TwoMode,
+        BuiltInRecipe::Calvin,
+        BuiltInRecipe::Paper,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            BuiltInRecipe::Tiny => "tiny",
+            BuiltInRecipe::Demo => "demo",
+            BuiltInRecipe::Articulated => "articulated",
+            BuiltInRecipe::TwoMode => "two_mode",
+            BuiltInRecipe::Calvin => "calvin",
+            BuiltInRecipe::Paper => "paper",
+        }
     }
 
-    pub const BUILTIN: [&'static str; 6] = {
-        let mut names = [""; 6];
-        let mut i = 0;
-        while i < BUILT_IN_RECIPES.len() {
-            names[i] = BUILT_IN_RECIPES[i].0;
-            i += 1;
+    /// The recipe's TOML text, as in `recipes/NAME.toml`.
+    pub fn text(self) -> &'static str {
+        match self {
+            BuiltInRecipe::Tiny => include_str!("../../../recipes/tiny.toml"),
+            BuiltInRecipe::Demo => include_str!("../../../recipes/demo.toml"),
+            BuiltInRecipe::Articulated => include_str!("../../../recipes/articulated.toml"),
+            BuiltInRecipe::TwoMode => include_str!("../../../recipes/two_mode.toml"),
+            BuiltInRecipe::Calvin => include_str!("../../../recipes/calvin.toml"),
+            BuiltInRecipe::Paper => include_str!("../../../recipes/paper.toml"),
         }
-        names
-    };
+    }
 
-    /// A built-in recipe by name, else a recipe TOML file.
-    pub fn load(name_or_path: &str) -> Result<Recipe, DataError> {
-        if let Some(r) = Recipe::builtin(name_or_path) {
-            return Ok(r);
+    pub fn recipe(self) -> Recipe {
+        let file = format!("recipes/{}.toml", self.name());
+        // Compiled-in text, parsed by a test (`every_built_in_recipe_is_its_file`).
+        Recipe::from_toml_str(self.text(), &file).expect("built-in recipe")
+    }
+
+    pub fn from_name(name: &str) -> Option<BuiltInRecipe> {
+        BuiltInRecipe::ALL.into_iter().find(|r| r.name() == name)
+    }
+
+    /// Every built-in name, comma-separated, for help and errors.
+    pub fn names() -> String {
+        BuiltInRecipe::ALL.map(BuiltInRecipe::name).join(", ")
+    }
+}
+
+/// Where a recipe comes from, as a flag or a config spells it: a built-in name, else a path
+/// to a recipe TOML file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(from = "String", into = "String")]
+pub enum RecipeSource {
+    BuiltIn(BuiltInRecipe),
+    File(PathBuf),
+}
+
+impl RecipeSource {
+    /// The recipe, read and validated; a file that does not exist is an error that lists the
+    /// built-in names.
+    pub fn load(&self) -> Result<Recipe, DataError> {
+        match self {
+            RecipeSource::BuiltIn(r) => Ok(r.recipe()),
+            RecipeSource::File(path) if !path.exists() => Err(DataError::Invalid(format!(
+                "no built-in recipe `{}` (have {}) and no such file",
+                path.display(),
+                BuiltInRecipe::names()
+            ))),
+            RecipeSource::File(path) => Recipe::from_toml(path),
         }
-        let path = Path::new(name_or_path);
-        if !path.exists() {
-            return Err(DataError::Invalid(format!(
-                "no built-in recipe `{name_or_path}` (have {}) and no such file",
-                Recipe::BUILTIN.join(", ")
-            )));
+    }
+}
+
+impl From<BuiltInRecipe> for RecipeSource {
+    fn from(r: BuiltInRecipe) -> RecipeSource {
+        RecipeSource::BuiltIn(r)
+    }
+}
+
+impl From<String> for RecipeSource {
+    fn from(text: String) -> RecipeSource {
+        match BuiltInRecipe::from_name(&text) {
+            Some(r) => RecipeSource::BuiltIn(r),
+            None => RecipeSource::File(PathBuf::from(text)),
         }
-        Recipe::from_toml(path)
+    }
+}
+
+impl std::str::FromStr for RecipeSource {
+    type Err = std::convert::Infallible;
+
+    fn from_str(text: &str) -> Result<RecipeSource, Self::Err> {
+        Ok(RecipeSource::from(text.to_string()))
+    }
+}
+
+impl std::fmt::Display for RecipeSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RecipeSource::BuiltIn(r) => f.pad(r.name()),
+            RecipeSource::File(path) => f.pad(&path.display().to_string()),
+        }
+    }
+}
+
+impl From<RecipeSource> for String {
+    fn from(source: RecipeSource) -> String {
+        source.to_string()
+    }
+}
+
+impl Recipe {
+    /// A built-in recipe (see [`BuiltInRecipe`]).
+    pub fn built_in(which: BuiltInRecipe) -> Recipe {
+        which.recipe()
     }
 
     pub fn from_toml(path: &Path) -> Result<Recipe, DataError> {
@@ -255,7 +342,7 @@ impl Recipe {
     /// is refused before any job is planned).
     pub fn job_count(&self) -> Result<usize, DataError> {
         self.sim.validate()?;
-        let tasks = self.task_list()?.len();
+        let tasks = self.task_list().len();
         let finite = |v: f32| v.is_finite() && v >= 0.0;
         if !finite(self.sloppiness) {
             return Err(DataError::Invalid(format!(
@@ -321,23 +408,18 @@ impl Recipe {
     /// The most collection jobs one recipe may ask for.
     pub const MAX_JOBS: usize = 10_000_000;
 
-    pub fn task_list(&self) -> Result<Vec<Task>, DataError> {
+    /// The tasks to collect: `tasks`, else all.
+    pub fn task_list(&self) -> Vec<Task> {
         if self.tasks.is_empty() {
-            return Ok(Task::all());
+            Task::all()
+        } else {
+            self.tasks.clone()
         }
-        self.tasks
-            .iter()
-            .map(|n| {
-                Task::from_name(n).ok_or_else(|| {
-                    DataError::Invalid(format!("recipe field `tasks`: unknown task `{n}`"))
-                })
-            })
-            .collect()
     }
 
     fn jobs(&self) -> Result<Vec<Job>, DataError> {
         let count = self.job_count()?;
-        let tasks = self.task_list()?;
+        let tasks = self.task_list();
         let mut jobs = Vec::with_capacity(count);
         let (clean, low) = (self.scene_list(), self.low_quality_scene_list());
         for &scene in &clean {
@@ -434,7 +516,7 @@ fn run_chain(
     let ep_len = env.config().ep_len;
     env.reset_to(&chain.initial);
     let mut parts = Vec::new();
-    for task in chain.tasks() {
+    for &task in &chain.tasks {
         let start = rec.len();
         let style = ExpertStyle::sample(rng, recipe.sloppiness, 0.0);
         match run_expert(env, task, style, rng.random(), ep_len, true, |env, a| {

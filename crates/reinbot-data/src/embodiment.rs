@@ -71,7 +71,7 @@ fn invalid(e: EmbodimentError, ds: &LeRobotDataset) -> DataError {
 pub fn resolve(ds: &LeRobotDataset, given: Option<&Embodiment>) -> Result<Resolved, DataError> {
     let (embodiment, origin, notes) = match given {
         Some(e) => (e.clone(), Origin::Given, Vec::new()),
-        None => match stored(ds.root())? {
+        None => match ds.stored_embodiment()? {
             Some(e) => (e, Origin::Stored, Vec::new()),
             None => {
                 let (e, notes) = infer(ds)?;
@@ -85,21 +85,6 @@ pub fn resolve(ds: &LeRobotDataset, given: Option<&Embodiment>) -> Result<Resolv
         origin,
         notes,
     })
-}
-
-/// The dataset's `meta/embodiment.toml`, if it has one.
-pub fn stored(root: &Path) -> Result<Option<Embodiment>, DataError> {
-    let path = root.join(EMBODIMENT_FILE);
-    match std::fs::read_to_string(&path) {
-        Ok(text) => Embodiment::from_toml_str(&text)
-            .map(Some)
-            .map_err(|m| DataError::Invalid(format!("{}: {m}", path.display()))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(source) => Err(DataError::Io {
-            path: path.display().to_string(),
-            source,
-        }),
-    }
 }
 
 /// Writes `e` as TOML to `path` (a temporary name, then a rename).

@@ -55,7 +55,7 @@ pub fn merge(
         }
     }
     let total: usize = datasets.iter().map(|d| d.num_episodes()).sum();
-    let mut writer = DatasetWriter::create(out, WriterOptions::like(&datasets[0], overwrite))?;
+    let mut writer = DatasetWriter::create(out, WriterOptions::like(&datasets[0], overwrite)?)?;
     let mut done = 0;
     for ds in &datasets {
         for i in 0..ds.num_episodes() {
@@ -142,7 +142,7 @@ pub fn convert(
     let ds = LeRobotDataset::open(input)?;
     let opts = WriterOptions {
         video,
-        ..WriterOptions::like(&ds, overwrite)
+        ..WriterOptions::like(&ds, overwrite)?
     };
     let mut writer = DatasetWriter::create(out, opts)?;
     let total = ds.num_episodes();

@@ -3,13 +3,15 @@
 use std::collections::BTreeSet;
 
 use reinbot_data::Source;
-use reinbot_data::collect::{GRIPPER_CAMERA, Recipe, STATIC_CAMERA, collect};
+use reinbot_data::collect::{
+    BuiltInRecipe, GRIPPER_CAMERA, Recipe, RecipeSource, STATIC_CAMERA, collect,
+};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::summary::summarise;
 use reinbot_data::window::{WindowLoader, WindowSpec};
 
 fn tiny() -> Recipe {
-    let mut r = Recipe::builtin("tiny").unwrap();
+    let mut r = Recipe::built_in(BuiltInRecipe::Tiny);
     r.sim.static_camera = [32, 32];
     r.sim.gripper_camera = [16, 16];
     r
@@ -239,13 +241,13 @@ fn the_articulated_recipe_file_is_the_builtin_written_out() {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes/articulated.toml");
     let file = Recipe::from_toml(&path).unwrap();
-    assert_eq!(file, Recipe::builtin("articulated").unwrap());
+    assert_eq!(file, Recipe::built_in(BuiltInRecipe::Articulated));
     let demo = Recipe::from_toml(&path.with_file_name("demo.toml")).unwrap();
-    assert_eq!(demo, Recipe::builtin("demo").unwrap());
+    assert_eq!(demo, Recipe::built_in(BuiltInRecipe::Demo));
     let calvin = Recipe::from_toml(&path.with_file_name("calvin.toml")).unwrap();
-    assert_eq!(calvin, Recipe::builtin("calvin").unwrap());
+    assert_eq!(calvin, Recipe::built_in(BuiltInRecipe::Calvin));
     // Its tasks make CALVIN chains of five (eight categories).
-    let tasks = file.task_list().unwrap();
+    let tasks = file.task_list();
     let categories: std::collections::BTreeSet<String> =
         tasks.iter().map(|t| t.category()).collect();
     assert_eq!(categories.len(), 8);
@@ -253,17 +255,13 @@ fn the_articulated_recipe_file_is_the_builtin_written_out() {
     for entry in std::fs::read_dir(path.parent().unwrap()).unwrap() {
         let path = entry.unwrap().path();
         let recipe = Recipe::from_toml(&path).unwrap();
-        assert!(
-            !recipe.task_list().unwrap().is_empty(),
-            "{}",
-            path.display()
-        );
+        assert!(!recipe.task_list().is_empty(), "{}", path.display());
     }
 }
 
 #[test]
 fn a_recipe_is_checked_before_any_job_is_planned() {
-    let demo = Recipe::builtin("demo").unwrap();
+    let demo = Recipe::built_in(BuiltInRecipe::Demo);
     // 32 home-pose demos, 64 noisy, 48 failures, 12 expert and 10 play chains.
     assert_eq!(demo.job_count().unwrap(), 166);
     // Counts whose product does not fit, or would not fit in memory, are refused by name.
@@ -289,7 +287,7 @@ fn a_recipe_is_checked_before_any_job_is_planned() {
 fn the_two_mode_recipe_holds_clean_successes_and_scripted_failures_under_one_instruction() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes/two_mode.toml");
     let mut recipe = Recipe::from_toml(&path).unwrap();
-    assert_eq!(recipe, Recipe::builtin("two_mode").unwrap());
+    assert_eq!(recipe, Recipe::built_in(BuiltInRecipe::TwoMode));
     recipe.sim.static_camera = [32, 32];
     recipe.sim.gripper_camera = [16, 16];
     recipe.expert_per_task = 3;
@@ -320,7 +318,7 @@ fn the_two_mode_recipe_holds_clean_successes_and_scripted_failures_under_one_ins
 /// the starts a policy meets from a chain's second task on.
 #[test]
 fn expert_chains_store_each_subtask_as_an_annotated_demo_from_where_the_last_one_ended() {
-    let mut recipe = Recipe::builtin("demo").unwrap();
+    let mut recipe = Recipe::built_in(BuiltInRecipe::Demo);
     recipe.sim.static_camera = [32, 32];
     recipe.sim.gripper_camera = [16, 16];
     recipe.expert_per_task = 0;
@@ -336,7 +334,7 @@ fn expert_chains_store_each_subtask_as_an_annotated_demo_from_where_the_last_one
         ds.num_episodes() >= 8,
         "two chains of five, the expert rarely fails"
     );
-    let tasks = recipe.task_list().unwrap();
+    let tasks = recipe.task_list();
     let (mut from_home, mut elsewhere) = (0, 0);
     let home = ds.read_episode(0).unwrap();
     let home_state = home.f32("observation.state").unwrap().1[..12].to_vec();
@@ -372,7 +370,7 @@ fn expert_chains_store_each_subtask_as_an_annotated_demo_from_where_the_last_one
 fn recipe_parts_are_collected_in_their_scenes_and_recorded_with_them() {
     use reinbot_core::SceneName::{A, C, D};
     let recipe = Recipe {
-        tasks: vec!["open_drawer".into(), "turn_on_led".into()],
+        tasks: vec![reinbot_sim::Task::OpenDrawer, reinbot_sim::Task::TurnOnLed],
         expert_per_task: 1,
         noisy_per_task: 1,
         noise_levels: vec![0.1],
@@ -381,7 +379,7 @@ fn recipe_parts_are_collected_in_their_scenes_and_recorded_with_them() {
         play_episode_len: 400,
         scenes: vec![A, C],
         low_quality_scenes: vec![D],
-        ..Recipe::builtin("tiny").unwrap()
+        ..Recipe::built_in(BuiltInRecipe::Tiny)
     };
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("ds");
@@ -418,9 +416,18 @@ fn recipe_parts_are_collected_in_their_scenes_and_recorded_with_them() {
 #[test]
 fn every_built_in_recipe_is_its_file() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes");
-    for name in Recipe::BUILTIN {
-        let file = Recipe::from_toml(&dir.join(format!("{name}.toml"))).unwrap();
-        assert_eq!(file, Recipe::builtin(name).unwrap(), "{name}");
+    for which in BuiltInRecipe::ALL {
+        let file = Recipe::from_toml(&dir.join(format!("{}.toml", which.name()))).unwrap();
+        assert_eq!(file, Recipe::built_in(which), "{which:?}");
+        let source: RecipeSource = which.name().parse().unwrap();
+        assert_eq!(source, RecipeSource::BuiltIn(which));
+        assert_eq!(source.load().unwrap(), file);
     }
-    assert!(Recipe::builtin("tinny").is_none());
+    let typo: RecipeSource = "tinny".parse().unwrap();
+    let e = typo.load().unwrap_err().to_string();
+    assert!(e.contains("`tinny`") && e.contains("two_mode"), "{e}");
+    let path = dir.join("tiny.toml");
+    let file: RecipeSource = path.display().to_string().parse().unwrap();
+    assert_eq!(file, RecipeSource::File(path));
+    assert_eq!(file.load().unwrap(), Recipe::built_in(BuiltInRecipe::Tiny));
 }

@@ -41,7 +41,7 @@ pub struct EvalConfig {
     pub progress: bool,
     /// Draw chains from these tasks only (empty: all of them), e.g. the tasks a dataset covers.
     #[serde(default)]
-    pub tasks: Vec<String>,
+    pub tasks: Vec<Task>,
     /// Tasks per chain: 5 in the CALVIN protocol; 1 measures single-task success.
     #[serde(default = "calvin_chain_len")]
     pub chain_len: usize,
@@ -87,7 +87,7 @@ pub struct EvalResults {
     pub chains: usize,
     /// The tasks chains were drawn from (empty: all).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub tasks: Vec<String>,
+    pub tasks: Vec<Task>,
     pub avg_seq_len: f64,
     /// Success rate of 1..5 chained instructions.
     pub chain_sr: Vec<f64>,
@@ -237,7 +237,7 @@ pub fn evaluate_recorded(
                     noise: ChaCha8Rng::seed_from_u64(
                         cfg.seed ^ 0x6e01_5e00 ^ (next_chain as u64).wrapping_mul(0x9E37_79B9),
                     ),
-                    tasks: chain.tasks(),
+                    tasks: chain.tasks,
                     current: 0,
                     start: envs[slot].state(),
                     steps: 0,

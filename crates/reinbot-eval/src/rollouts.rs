@@ -30,7 +30,7 @@ pub struct RolloutConfig {
     /// Seeds the chains (not the evaluation's chains of the same seed) and the noise.
     pub seed: u64,
     /// Chains from these tasks only (empty: all).
-    pub tasks: Vec<String>,
+    pub tasks: Vec<reinbot_sim::Task>,
     /// Steps per subtask before it counts as failed.
     pub ep_len: u32,
     /// Environments stepped together.

@@ -4,6 +4,7 @@
 use burn::prelude::*;
 use reinbot_eval::{ChunkExecution, EvalConfig, ExpertPolicy, NetworkPolicy, evaluate};
 use reinbot_model::ModelConfig;
+use reinbot_sim::Task;
 use reinbot_sim::config::SimConfig;
 
 #[test]
@@ -82,7 +83,7 @@ fn chains_can_be_drawn_from_a_task_subset_and_shortened() {
         chains: 6,
         envs: 6,
         seed: 2,
-        tasks: vec!["turn_on_led".into(), "turn_off_led".into()],
+        tasks: vec![Task::TurnOnLed, Task::TurnOffLed],
         chain_len: 1,
         ..Default::default()
     };
@@ -94,7 +95,9 @@ fn chains_can_be_drawn_from_a_task_subset_and_shortened() {
     )
     .unwrap();
     assert!(
-        r.per_task.keys().all(|t| cfg.tasks.contains(t)),
+        r.per_task
+            .keys()
+            .all(|t| cfg.tasks.contains(&t.parse().unwrap())),
         "{:?}",
         r.per_task
     );

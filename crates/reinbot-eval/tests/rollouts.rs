@@ -20,10 +20,7 @@ fn actions(ds: &LeRobotDataset, i: usize) -> Vec<[f32; 5]> {
 
 #[test]
 fn rollout_episodes_replay_to_the_success_flags_they_carry() {
-    let tasks: Vec<String> = reinbot_sim::tasks::ARTICULATED
-        .iter()
-        .map(|t| t.to_string())
-        .collect();
+    let tasks = reinbot_sim::tasks::ARTICULATED.to_vec();
     let cfg = RolloutConfig {
         chains: 4,
         noise_levels: vec![0.6],
@@ -62,7 +59,7 @@ fn rollout_episodes_replay_to_the_success_flags_they_carry() {
     for c in 0..cfg.chains as u64 {
         let chain = sampler.chain(c);
         env.reset_to(&chain.initial);
-        for task in chain.tasks() {
+        for task in chain.tasks {
             let meta = ds.episode_meta(next);
             assert_eq!(meta.source, Source::Rollout);
             assert_eq!(meta.scene, SceneName::D);

@@ -38,7 +38,7 @@ pub enum BenchCommand {
     Returns {
         /// Tasks (comma-separated) [default: the articulated-object tasks].
         #[arg(long, value_delimiter = ',')]
-        tasks: Vec<String>,
+        tasks: Vec<reinbot_sim::Task>,
         /// Episodes per task and quality level.
         #[arg(long, default_value_t = 4)]
         per_task: usize,
@@ -188,7 +188,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             json,
         } => {
             let tasks = if tasks.is_empty() {
-                reinbot_sim::tasks::ARTICULATED.map(String::from).to_vec()
+                reinbot_sim::tasks::ARTICULATED.to_vec()
             } else {
                 tasks
             };
@@ -244,7 +244,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             let dataset = match dataset {
                 Some(d) => d,
                 None => reinbot_study::prepare_dataset(
-                    &reinbot_data::collect::Recipe::load("tiny")?,
+                    &reinbot_data::collect::BuiltInRecipe::Tiny.recipe(),
                     &Default::default(),
                     &scratch.join("data"),
                     false,

@@ -28,15 +28,7 @@ pub use reinbot_core::columns::{
 };
 pub const CONFIG_FILE: &str = "reinbot_reward.json";
 
-#[derive(Debug, thiserror::Error)]
-pub enum RewardError {
-    #[error(transparent)]
-    Data(#[from] DataError),
-    #[error("{file}: the reward pass needs {what}")]
-    Missing { file: String, what: String },
-    #[error("reward config {file}: {message}")]
-    Config { file: String, message: String },
-}
+pub use crate::RewardError;
 
 /// What a reward pass did.
 #[derive(Debug, Clone, Serialize)]
@@ -422,7 +414,7 @@ fn reward_into(
     let pool = worker_pool(workers)?;
     let start = std::time::Instant::now();
     let ctx = RewardContext::of(&ds, root, cfg, &pool)?;
-    let mut writer = DatasetWriter::create(out, WriterOptions::like(&ds, overwrite))?;
+    let mut writer = DatasetWriter::create(out, WriterOptions::like(&ds, overwrite)?)?;
     let episodes: Vec<usize> = shard.range(ds.num_episodes()).collect();
     let n = episodes.len();
     let batch = pool.current_num_threads() * 4;

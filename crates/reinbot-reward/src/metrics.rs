@@ -5,6 +5,12 @@
 use reinbot_core::Image;
 
 /// Mean squared difference over all H·W·3 values of the [0, 1] images.
+/// Mean squared difference of two normalised states (r1's proprio term; reaching a keyframe).
+pub(crate) fn state_mse(a: &[f32], b: &[f32]) -> f32 {
+    let sum: f32 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+    sum / a.len().max(1) as f32
+}
+
 pub fn mse(a: &Image, b: &Image) -> f64 {
     assert_same_size(a, b);
     let n = a.data.len().max(1) as f64;

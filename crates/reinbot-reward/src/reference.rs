@@ -68,7 +68,7 @@ impl References {
         self.demos
             .iter()
             .filter(|d| d.episode != episode && d.task == task && d.scene == scene)
-            .map(|d| (crate::reward::state_mse(&d.start, start), d))
+            .map(|d| (crate::metrics::state_mse(&d.start, start), d))
             // The first of equally near demos, so the choice does not depend on float ties.
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map(|(_, d)| &d.keyframes)
@@ -93,7 +93,7 @@ pub fn reach(norm: &[Vec<f32>], keyframes: &[Vec<f32>], tolerance: f32) -> Reach
     for (t, s) in norm.iter().enumerate() {
         before.push(steps.len());
         if let Some(next) = keyframes.get(steps.len())
-            && crate::reward::state_mse(s, next) <= tolerance
+            && crate::metrics::state_mse(s, next) <= tolerance
         {
             steps.push(t);
         }

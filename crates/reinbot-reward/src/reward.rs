@@ -5,7 +5,8 @@ use reinbot_core::vocab::{PerComponent, RewardComponent};
 pub use reinbot_core::{Image, RewardMode, SubgoalSource};
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::{SsimReference, mse};
+use crate::RewardError;
+use crate::metrics::{SsimReference, mse, state_mse};
 use crate::orb::{Descriptor, OrbConfig, detect_and_describe, orb_match_described};
 use crate::reference::{Keyframes, reach};
 use crate::subgoal::{SubgoalConfig, detect, segment_of};
@@ -90,8 +91,8 @@ impl Default for RewardConfig {
 
 impl RewardConfig {
     /// A reward config from a TOML file (fields of `RewardConfig`; the rest the defaults').
-    pub fn from_toml_file(path: &std::path::Path) -> Result<Self, crate::dataset::RewardError> {
-        let bad = |message: String| crate::dataset::RewardError::Config {
+    pub fn from_toml_file(path: &std::path::Path) -> Result<Self, RewardError> {
+        let bad = |message: String| RewardError::Config {
             file: path.display().to_string(),
             message,
         };
@@ -186,11 +187,6 @@ pub(crate) fn normalised(s: &[f32], mean: &[f32], std: &[f32]) -> Vec<f32> {
             (v - mean.get(i).copied().unwrap_or(0.0)) / std.get(i).copied().unwrap_or(1.0).max(1e-6)
         })
         .collect()
-}
-
-/// Mean squared difference of two normalised states (r1's proprio term; reaching a keyframe).
-pub(crate) fn state_mse(a: &[f32], b: &[f32]) -> f32 {
-    sq(a.iter().zip(b).map(|(x, y)| x - y)) / a.len().max(1) as f32
 }
 
 /// The episode's own sub-goal steps (the paper's detector on its joints and gripper signal).

@@ -3,21 +3,22 @@
 
 use std::collections::BTreeMap;
 
-use reinbot_data::collect::{Recipe, collect};
+use reinbot_data::collect::{BuiltInRecipe, Recipe, collect};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::{Column, Source};
 use reinbot_reward::dataset::{COMPONENTS, RTG, SUBGOAL_INDEX, reward_dataset, summarise};
 use reinbot_reward::reward::RewardConfig;
+use reinbot_sim::{BlockId, Task};
 
 fn mixed(dir: &std::path::Path) -> std::path::PathBuf {
-    let mut r = Recipe::builtin("tiny").unwrap();
+    let mut r = Recipe::built_in(BuiltInRecipe::Tiny);
     r.sim.static_camera = [48, 48];
     r.sim.gripper_camera = [32, 32];
     r.tasks = vec![
-        "open_drawer".into(),
-        "lift_red_block_table".into(),
-        "turn_on_led".into(),
-        "push_blue_block_left".into(),
+        Task::OpenDrawer,
+        Task::LiftBlockTable(BlockId::Red),
+        Task::TurnOnLed,
+        Task::PushBlockLeft(BlockId::Blue),
     ];
     r.expert_per_task = 3;
     r.noisy_per_task = 3;

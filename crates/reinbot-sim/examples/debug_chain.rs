@@ -13,7 +13,7 @@ fn main() {
         let chain = sampler.chain(i);
         env.reset_to(&chain.initial);
         let mut rng = ChaCha8Rng::seed_from_u64(i << 20);
-        for task in chain.tasks() {
+        for task in chain.tasks.iter().copied() {
             let style = ExpertStyle::sample(&mut rng, 0.3, 0.0);
             let before = env.state();
             let r = run_expert(&mut env, task, style, rng.random(), 240, true, |_, _| {});

@@ -15,16 +15,7 @@ use crate::tasks::Task;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Chain {
     pub initial: InitialState,
-    pub tasks: Vec<String>,
-}
-
-impl Chain {
-    pub fn tasks(&self) -> Vec<Task> {
-        self.tasks
-            .iter()
-            .filter_map(|t| Task::from_name(t))
-            .collect()
-    }
+    pub tasks: Vec<Task>,
 }
 
 /// The symbolic state a start state realises.
@@ -108,14 +99,13 @@ impl ChainSampler {
         self
     }
 
-    /// Chains of `len` tasks (CALVIN: 5) drawn from `names` only (as `reinbot sim tasks`
-    /// lists them; empty: all). Errors when a name is unknown or the tasks cannot make such
-    /// chains (a chain repeats no task category, so `len` categories must be feasible one
-    /// after another).
+    /// Chains of `len` tasks (CALVIN: 5) drawn from `tasks` only (empty: all). Errors when
+    /// the tasks cannot make such chains (a chain repeats no task category, so `len`
+    /// categories must be feasible one after another).
     pub fn with_tasks(
         seed: u64,
         distractors: usize,
-        names: &[String],
+        tasks: &[Task],
         len: usize,
     ) -> Result<Self, String> {
         let mut sampler = Self::new(seed, distractors);
@@ -123,13 +113,10 @@ impl ChainSampler {
             return Err(format!("chains have 1 to 5 tasks, not {len}"));
         }
         sampler.len = len;
-        if names.is_empty() {
+        if tasks.is_empty() {
             return Ok(sampler);
         }
-        sampler.tasks = names
-            .iter()
-            .map(|n| Task::from_name(n).ok_or_else(|| format!("unknown task `{n}`")))
-            .collect::<Result<_, _>>()?;
+        sampler.tasks = tasks.to_vec();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let feasible = (0..200).any(|_| {
             let initial = InitialState::sample(&mut rng, sampler.layout, distractors);
@@ -142,10 +129,13 @@ impl ChainSampler {
             .is_some()
         });
         if !feasible {
+            let names: Vec<String> = tasks.iter().map(Task::name).collect();
             return Err(format!(
-                "the tasks {names:?} make no chain of {} from 200 sampled start states; \
+                "the tasks [{}] make no chain of {} from 200 sampled start states; \
                  chains need {} task categories that can follow one another",
-                sampler.len, sampler.len
+                names.join(", "),
+                sampler.len,
+                sampler.len
             ));
         }
         Ok(sampler)
@@ -159,10 +149,7 @@ impl ChainSampler {
             if let Some(tasks) =
                 sample_chain(&mut rng, &symbolic_of(&initial), &self.tasks, self.len)
             {
-                return Chain {
-                    initial,
-                    tasks: tasks.iter().map(|t| t.name()).collect(),
-                };
+                return Chain { initial, tasks };
             }
         }
     }
@@ -194,29 +181,29 @@ mod tests {
 
     #[test]
     fn a_task_subset_gives_chains_of_those_tasks_or_an_error() {
-        let names: Vec<String> = crate::tasks::ARTICULATED.map(String::from).to_vec();
+        let names = crate::tasks::ARTICULATED;
         let sampler = ChainSampler::with_tasks(1, 0, &names, 5).unwrap();
         for chain in sampler.chains(50) {
             assert_eq!(chain.tasks.len(), 5);
             assert!(chain.tasks.iter().all(|t| names.contains(t)), "{chain:?}");
         }
-        let few = ["open_drawer".to_string(), "turn_on_led".to_string()];
+        let few = [Task::OpenDrawer, Task::TurnOnLed];
         let single = ChainSampler::with_tasks(1, 0, &few[1..], 1).unwrap();
-        assert!(single.chains(10).iter().all(|c| c.tasks == ["turn_on_led"]));
-        assert!(ChainSampler::with_tasks(1, 0, &few, 5).is_err());
-        let unknown = ["open_the_fridge".to_string()];
         assert!(
-            ChainSampler::with_tasks(1, 0, &unknown, 5)
-                .unwrap_err()
-                .contains("open_the_fridge")
+            single
+                .chains(10)
+                .iter()
+                .all(|c| c.tasks == [Task::TurnOnLed])
         );
+        let err = ChainSampler::with_tasks(1, 0, &few, 5).unwrap_err();
+        assert!(err.contains("no chain of 5"), "{err}");
     }
 
     #[test]
     fn chains_are_feasible_and_repeat_no_category() {
         let sampler = ChainSampler::new(3, 0);
         for chain in sampler.chains(200) {
-            let tasks = chain.tasks();
+            let tasks = &chain.tasks;
             assert_eq!(tasks.len(), 5);
             let mut state = symbolic_of(&chain.initial);
             for (i, t) in tasks.iter().enumerate() {

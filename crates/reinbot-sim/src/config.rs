@@ -3,6 +3,7 @@
 use reinbot_core::{SceneName, Suite};
 
 use crate::layout::Layout;
+use crate::layout::TableTexture;
 use serde::{Deserialize, Serialize};
 
 /// Everything that shapes how the simulator behaves. `SimConfig::default()` is the setting
@@ -64,14 +65,6 @@ pub struct Variation {
     pub distractors: u32,
     /// Unseen block colours and shapes (cylinders instead of boxes).
     pub unseen_objects: bool,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TableTexture {
-    Plain,
-    Checker,
-    Stripes,
 }
 
 impl Variation {

@@ -16,7 +16,16 @@
 
 pub use reinbot_core::SceneName;
 
-use crate::config::TableTexture;
+use serde::{Deserialize, Serialize};
+
+/// The pattern on the table top: a scene's own, or a variation's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TableTexture {
+    Plain,
+    Checker,
+    Stripes,
+}
 
 /// Half extents of the table top.
 pub const TABLE_HALF: [f32; 2] = [0.5, 0.35];

@@ -42,11 +42,12 @@ pub mod tasks;
 pub mod vec_env;
 
 pub use chain::{ChainSampler, sample_chain};
-pub use config::{SimConfig, TableTexture, Variation};
+pub use config::{SimConfig, Variation};
 pub use env::{ACTION_DIM, Env, Observation, ROBOT_OBS_DIM, SCENE_OBS_DIM};
 pub use expert::{
     Expert, ExpertEpisode, ExpertStyle, Phase, PhaseBoundary, prepare, run_expert, run_failure,
 };
+pub use layout::TableTexture;
 pub use reinbot_core::Image;
 pub use reinbot_core::Suite;
 pub use scene::BlockId;
@@ -66,7 +67,7 @@ pub enum SimError {
         field: &'static str,
         expected: &'static str,
     },
-    #[error("unknown task `{0}` (see `reinbot sim tasks` for the list)")]
+    #[error("unknown task `{0}`; expected one of: {names}", names = crate::Task::names())]
     UnknownTask(String),
     #[error("task `{task}` cannot start here: {why}")]
     NotApplicable { task: String, why: String },

@@ -1,7 +1,7 @@
 //! A small software rasterizer: triangles, a z-buffer, near-plane clipping and flat Lambert
 //! shading. No GPU and no system libraries, so `cargo test` renders anywhere.
 
-use crate::config::TableTexture;
+use crate::layout::TableTexture;
 use crate::scene::{Paint, Part, Quat, Solid, Vec3};
 use rapier3d::math::Pose;
 

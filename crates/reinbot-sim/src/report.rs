@@ -127,7 +127,7 @@ pub fn expert_chains(
                 env.reset_to(&chain.initial);
                 let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (i << 20));
                 let mut outcome = Vec::new();
-                for task in chain.tasks() {
+                for task in chain.tasks.iter().copied() {
                     let style = ExpertStyle::sample(&mut rng, 0.3, 0.0);
                     let ok = match run_expert(
                         env,

@@ -3,7 +3,8 @@
 
 use rapier3d::prelude::*;
 
-use crate::config::{TableTexture, Variation};
+use crate::config::Variation;
+use crate::layout::TableTexture;
 use crate::layout::*;
 
 pub type Vec3 = rapier3d::math::Vector;

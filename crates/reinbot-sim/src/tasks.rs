@@ -1,12 +1,17 @@
 //! The task set: CALVIN's task types that this scene supports, with their oracles,
 //! preconditions, effects and instructions.
 
+use serde::{Deserialize, Serialize};
+
+use crate::SimError;
 use crate::layout::*;
 use crate::scene::BlockId;
 use crate::state::{Place, SceneState, Symbolic};
 
-/// A task type. Names follow CALVIN's (`open_drawer`, `lift_red_block_table`, ...).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+/// A task type. Names follow CALVIN's (`open_drawer`, `lift_red_block_table`, ...); configs and
+/// flags spell a task by that name (`FromStr`, serde), and an unknown name is an error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum Task {
     OpenDrawer,
     CloseDrawer,
@@ -41,15 +46,15 @@ pub const LIFT_DELTA: f32 = 0.05;
 
 /// The eight tasks on articulated objects (drawer, sliding door, LED, light bulb): eight task
 /// categories, so CALVIN chains of five can be drawn from them alone.
-pub const ARTICULATED: [&str; 8] = [
-    "open_drawer",
-    "close_drawer",
-    "move_slider_left",
-    "move_slider_right",
-    "turn_on_led",
-    "turn_off_led",
-    "turn_on_lightbulb",
-    "turn_off_lightbulb",
+pub const ARTICULATED: [Task; 8] = [
+    Task::OpenDrawer,
+    Task::CloseDrawer,
+    Task::MoveSliderLeft,
+    Task::MoveSliderRight,
+    Task::TurnOnLed,
+    Task::TurnOffLed,
+    Task::TurnOnLightbulb,
+    Task::TurnOffLightbulb,
 ];
 
 impl Task {
@@ -109,6 +114,12 @@ impl Task {
 
     pub fn from_name(name: &str) -> Option<Task> {
         Task::all().into_iter().find(|t| t.name() == name)
+    }
+
+    /// Every task's name, comma-separated, for error messages.
+    pub fn names() -> String {
+        let names: Vec<String> = Task::all().iter().map(Task::name).collect();
+        names.join(", ")
     }
 
     /// Tasks that differ only in the block's colour share a category; a chain never repeats
@@ -542,9 +553,60 @@ pub fn drawer_place_point(layout: &Layout, drawer: f32) -> [f32; 2] {
     [origin[0], (front_inner + layout.housing_y[0]) / 2.0]
 }
 
+impl std::fmt::Display for Task {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(&self.name())
+    }
+}
+
+impl std::str::FromStr for Task {
+    type Err = SimError;
+
+    fn from_str(name: &str) -> Result<Task, SimError> {
+        Task::from_name(name).ok_or_else(|| SimError::UnknownTask(name.to_string()))
+    }
+}
+
+impl TryFrom<String> for Task {
+    type Error = SimError;
+
+    fn try_from(name: String) -> Result<Task, SimError> {
+        name.parse()
+    }
+}
+
+impl From<Task> for String {
+    fn from(task: Task) -> String {
+        task.name()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_task_reads_from_its_name_and_an_unknown_name_lists_the_known_ones() {
+        #[derive(Deserialize)]
+        struct Tasks {
+            tasks: Vec<Task>,
+        }
+        let ok: Tasks =
+            toml::from_str(r#"tasks = ["open_drawer", "lift_red_block_table"]"#).unwrap();
+        assert_eq!(
+            ok.tasks,
+            [Task::OpenDrawer, Task::LiftBlockTable(BlockId::Red)]
+        );
+        let err = toml::from_str::<Tasks>(r#"tasks = ["open_fridge"]"#)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            err.contains("open_fridge") && err.contains("close_drawer"),
+            "{err}"
+        );
+        assert_eq!(format!("{:>13}", Task::TurnOnLed), "  turn_on_led");
+    }
 
     #[test]
     fn names_round_trip_and_are_unique() {

@@ -250,7 +250,10 @@ fn a_block_lifted_from_the_cabinet_or_the_drawer_starts_there_and_is_no_table_li
     }
     // The default chains draw them once a block has been put away earlier in the chain.
     let sampler = ChainSampler::new(0, 0);
-    let names: Vec<String> = (0..300).flat_map(|i| sampler.chain(i).tasks).collect();
+    let names: Vec<String> = (0..300)
+        .flat_map(|i| sampler.chain(i).tasks)
+        .map(|t| t.name())
+        .collect();
     for kind in ["_block_slider", "_block_drawer"] {
         assert!(
             names.iter().any(|n| n.ends_with(kind)),

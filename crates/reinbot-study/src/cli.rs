@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use reinbot_core::{ChunkExecution, Preset, RewardPreset, SceneName};
+use reinbot_data::collect::RecipeSource;
 use reinbot_reward::reward::RewardConfig;
+use reinbot_sim::Task;
 
 use crate::{Row, StudyConfig, StudyError, run_seeded_study, run_study};
 
@@ -45,7 +47,7 @@ pub struct StudyArgs {
     pub out: Option<PathBuf>,
     /// Data recipe: tiny, demo, articulated, two_mode, calvin, paper or a TOML file.
     #[arg(long, default_value = "demo")]
-    pub recipe: String,
+    pub recipe: RecipeSource,
     /// Train on this dataset (e.g. recipe demos merged with `collect --policy` rollouts;
     /// copied, then rewarded) instead of collecting the recipe, which still names the tasks.
     #[arg(long)]
@@ -89,7 +91,7 @@ pub struct StudyArgs {
     /// Collect and evaluate these tasks only (comma-separated; default: the recipe's, else
     /// all 33). Chains of five need at least five task categories.
     #[arg(long, value_delimiter = ',')]
-    pub tasks: Vec<String>,
+    pub tasks: Vec<Task>,
     /// Run only the rows whose name contains one of these (case-insensitive), separated by
     /// commas, or by semicolons where a pattern holds a comma: `--rows "GR-1 (all;(dense, full)"`;
     /// a part of one row's name is taken whole: `--rows "(dense, full, value)"`.
@@ -216,7 +218,7 @@ pub struct TwoModeArgs {
     /// Data recipe (the built-in `two_mode`: open_drawer, 12 clean demos and 20 that run the
     /// closing motion, all annotated).
     #[arg(long, default_value = "two_mode")]
-    pub recipe: String,
+    pub recipe: RecipeSource,
     /// Seeds: each collects its own episodes, trains every row and evaluates it.
     #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
     pub seeds: Vec<u64>,

@@ -4,26 +4,12 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use reinbot_data::collect::Recipe;
 use reinbot_reward::dataset::{CONFIG_FILE, reward_dataset};
 use reinbot_reward::reward::RewardConfig;
 
 use crate::StudyError;
-
-pub(crate) fn bar(show: bool, stage: &str) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(1);
-    bar.set_style(
-        ProgressStyle::with_template(&format!(
-            "{stage:<7} {{bar:30}} {{pos}}/{{len}} episodes [{{elapsed}} < {{eta}}]"
-        ))
-        .expect("static template"),
-    );
-    bar
-}
+use crate::recipe::bar;
 
 /// Whether `data` holds a rewarded dataset to reuse (never when `force`).
 fn rewarded_already(data: &Path, force: bool) -> bool {

@@ -25,7 +25,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use reinbot_core::{ChunkExecution, Preset, SceneName, Suite};
+use reinbot_data::collect::{BuiltInRecipe, RecipeSource};
 use reinbot_eval::{EvalConfig, EvalResults, NetworkPolicy, evaluate, table};
+use reinbot_sim::Task;
 use reinbot_sim::config::SimConfig;
 use serde::Serialize;
 
@@ -67,8 +69,8 @@ pub(crate) fn io_error(path: &Path) -> impl Fn(std::io::Error) -> StudyError + '
 /// Everything a study's rows share: the data, the training budget, the evaluation.
 #[derive(Debug, Clone, Serialize)]
 pub struct StudyConfig {
-    /// A built-in recipe name or a recipe TOML file.
-    pub recipe: String,
+    /// The data recipe: built in, or a TOML file.
+    pub recipe: RecipeSource,
     /// Train on this dataset (copied, then rewarded) instead of collecting the recipe; the
     /// recipe still names the tasks chains are drawn from.
     #[serde(default)]
@@ -95,7 +97,7 @@ pub struct StudyConfig {
     pub envs: usize,
     pub execution: ChunkExecution,
     /// Collect and evaluate these tasks only (empty: the recipe's).
-    pub tasks: Vec<String>,
+    pub tasks: Vec<Task>,
     /// Cameras the networks use (model camera keys, or `none`; empty: all the dataset has).
     pub cameras: reinbot_core::CameraChoice,
     /// Whether the networks read the scene-state token (`train --scene-state`).
@@ -117,7 +119,7 @@ impl Default for StudyConfig {
     /// long enough to act (on 2 cores the whole demo takes about 4 minutes after the build).
     fn default() -> Self {
         Self {
-            recipe: "demo".into(),
+            recipe: BuiltInRecipe::Demo.into(),
             dataset: None,
             preset: Preset::Tiny,
             pretrain_steps: 3000,
@@ -158,7 +160,7 @@ struct StudyRecord<'a> {
     rows: Vec<(String, &'a EvalResults, f64)>,
     #[serde(flatten)]
     config: &'a StudyConfig,
-    tasks: &'a [String],
+    tasks: &'a [Task],
     seconds: f64,
 }
 
@@ -190,7 +192,7 @@ pub fn run_study(
     let started = Instant::now();
     std::fs::create_dir_all(out).map_err(io_error(out))?;
     // The study collects and evaluates `cfg.tasks`, else the recipe's.
-    let mut recipe = reinbot_data::collect::Recipe::load(&cfg.recipe)?;
+    let mut recipe = cfg.recipe.load()?;
     recipe.seed = cfg.seed;
     if !cfg.tasks.is_empty() {
         recipe.tasks = cfg.tasks.clone();
@@ -257,7 +259,8 @@ pub fn run_study(
         if tasks.is_empty() {
             format!("all {}", reinbot_sim::Task::all().len())
         } else {
-            tasks.join(", ")
+            let names: Vec<String> = tasks.iter().map(Task::name).collect();
+            names.join(", ")
         },
         cfg.seed,
         cfg.command,

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use indicatif::{ProgressBar, ProgressStyle};
 use reinbot_core::{ChunkExecution, Shard};
 use reinbot_data::collect::{CollectSummary, PolicyRollouts, Recipe, collect_shard};
 use reinbot_data::lerobot::{LeRobotDataset, WriteSummary};
@@ -13,8 +14,22 @@ use reinbot_eval::{NetworkPolicy, RolloutConfig, RolloutSummary, collect_rollout
 use reinbot_train::{TrainConfig, TrainOptions, train};
 use serde::Serialize;
 
-use crate::dataset::bar;
 use crate::{StudyError, io_error};
+
+/// An episode-count bar for one stage of preparing a dataset (hidden unless `show`).
+pub(crate) fn bar(show: bool, stage: &str) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{stage:<7} {{bar:30}} {{pos}}/{{len}} episodes [{{elapsed}} < {{eta}}]"
+        ))
+        .expect("static template"),
+    );
+    bar
+}
 
 /// What [`collect_recipe`] wrote.
 #[derive(Debug, Clone, Serialize)]

@@ -7,11 +7,12 @@
 use std::path::Path;
 
 use reinbot_core::{RewardMode, Source};
-use reinbot_data::collect::{Recipe, collect};
+use reinbot_data::collect::{BuiltInRecipe, Recipe, collect};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_reward::dataset::reward_dataset;
 use reinbot_reward::rank::{pearson, spearman};
 use reinbot_reward::reward::RewardConfig;
+use reinbot_sim::Task;
 use serde::Serialize;
 
 use crate::StudyError;
@@ -61,14 +62,14 @@ fn quality(source: Source, noise: f32, success: bool) -> Option<usize> {
 /// Collects `per_task` episodes per task and quality level into `dir`, rewards them with
 /// `rewards`, and ranks each task's episodes under `mode`'s return.
 pub fn rank_returns(
-    tasks: &[String],
+    tasks: &[Task],
     per_task: usize,
     seed: u64,
     rewards: &RewardConfig,
     mode: RewardMode,
     dir: &Path,
 ) -> Result<Vec<TaskRanking>, StudyError> {
-    let mut recipe = Recipe::load("tiny")?;
+    let mut recipe = Recipe::built_in(BuiltInRecipe::Tiny);
     recipe.seed = seed;
     recipe.tasks = tasks.to_vec();
     recipe.expert_per_task = per_task;
@@ -96,7 +97,7 @@ pub fn rank_returns(
         let (mut left, mut every) = (Vec::new(), Vec::new());
         for e in 0..ds.num_episodes() {
             let meta = ds.episode_meta(e);
-            if &meta.sim_task != task {
+            if meta.sim_task != task.name() {
                 continue;
             }
             let Some(level) = quality(meta.source, meta.noise, meta.success) else {
@@ -142,7 +143,7 @@ pub fn rank_returns(
         };
         let (mean_start, mean_progress) = (per_level(&start), per_level(&final_r2));
         out.push(TaskRanking {
-            task: task.clone(),
+            task: task.name(),
             episodes: q.len(),
             failed: q.iter().filter(|x| **x == 0.0).count(),
             spearman_start: spearman(&q, &start),

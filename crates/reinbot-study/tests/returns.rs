@@ -9,9 +9,8 @@ use reinbot_study::returns::rank_returns;
 /// level, seed 0.
 fn rank_three_tasks(cfg: &RewardConfig) -> Vec<reinbot_study::returns::TaskRanking> {
     let tmp = tempfile::tempdir().unwrap();
-    let tasks: Vec<String> = ["open_drawer", "move_slider_left", "turn_off_led"]
-        .map(String::from)
-        .to_vec();
+    use reinbot_sim::Task::{MoveSliderLeft, OpenDrawer, TurnOffLed};
+    let tasks = [OpenDrawer, MoveSliderLeft, TurnOffLed];
     rank_returns(
         &tasks,
         3,
@@ -43,7 +42,7 @@ fn assert_ships_preset(file: &str, preset: &RewardConfig) {
 #[test]
 fn each_task_is_ranked_and_the_sparse_return_pays_failures_nothing() {
     let tmp = tempfile::tempdir().unwrap();
-    let tasks = vec!["turn_off_led".to_string()];
+    let tasks = [reinbot_sim::Task::TurnOffLed];
     let sparse = rank_returns(
         &tasks,
         3,

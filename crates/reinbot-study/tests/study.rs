@@ -10,7 +10,7 @@ fn a_two_row_study_trains_evaluates_and_writes_its_table() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("study");
     let cfg = StudyConfig {
-        recipe: "tiny".into(),
+        recipe: reinbot_data::collect::BuiltInRecipe::Tiny.into(),
         preset: Preset::Tiny,
         pretrain_steps: 6,
         finetune_steps: 3,

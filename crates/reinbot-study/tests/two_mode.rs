@@ -12,7 +12,7 @@ use reinbot_study::{Row, Study, StudyConfig, run_seeded_study, run_study};
 
 fn config() -> StudyConfig {
     StudyConfig {
-        recipe: "two_mode".into(),
+        recipe: reinbot_data::collect::BuiltInRecipe::TwoMode.into(),
         preset: Preset::Tiny,
         // At 1,500 steps value conditioning opened the drawer in every episode on 8 of 9 seeds
         // and in 70% on seed 1; at 3,000 on all nine (`reinbot-lab run two_mode --steps`).

@@ -33,7 +33,7 @@ impl FeatureSource {
         let text = if model.text.encoder == reinbot_model::config::TextEncoderKind::Pretrained {
             let mut instructions: Vec<String> = data.loader.dataset().tasks().to_vec();
             instructions.push(String::new());
-            Some(crate::run::pretrained_text_features(
+            Some(reinbot_model::minilm::sentence_features(
                 &instructions,
                 model.text.feature_dim,
             )?)

@@ -505,8 +505,6 @@ impl<'a> Trainer<'a> {
     }
 }
 
-pub use reinbot_model::minilm::sentence_features as pretrained_text_features;
-
 /// Writes a training checkpoint: the model directory plus optimiser and run state, all
 /// staged and renamed into place by [`checkpoint::save`].
 pub fn save_checkpoint(

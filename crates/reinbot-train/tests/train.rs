@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
 use burn::prelude::*;
-use reinbot_data::collect::{Recipe, collect};
+use reinbot_data::collect::{BuiltInRecipe, Recipe, collect};
 use reinbot_model::synthetic_batch;
 use reinbot_reward::reward::RewardConfig;
 use reinbot_train::run::{initial_network, model_dir};
@@ -18,7 +18,7 @@ fn dataset() -> &'static Path {
     static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let mut r = Recipe::builtin("tiny").unwrap();
+        let mut r = Recipe::built_in(BuiltInRecipe::Tiny);
         r.sim.static_camera = [48, 48];
         r.sim.gripper_camera = [32, 32];
         collect(&r, &dir.path().join("data"), 2, false, &|_, _| {}).unwrap();

@@ -6,17 +6,18 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use reinbot_core::{SceneName, VideoCodec};
-use reinbot_data::collect::Recipe;
+use reinbot_data::collect::{Recipe, RecipeSource};
 use reinbot_data::lerobot::LeRobotDataset;
 use reinbot_data::summary::summarise;
 use reinbot_data::video::VideoOptions;
+use reinbot_sim::Task;
 
 #[derive(Args)]
 pub struct CollectArgs {
     /// A built-in recipe (tiny, demo, articulated, two_mode, calvin, paper) or a recipe TOML
     /// file. `calvin` also trains a weak policy on its demos and adds its noisy rollouts in D.
     #[arg(long, default_value = "demo", conflicts_with = "policy")]
-    recipe: String,
+    recipe: RecipeSource,
     /// Instead of a recipe: roll out this trained run (or model directory) through chains,
     /// with Gaussian action noise, and store every subtask as an unannotated `rollout`
     /// episode, failures kept (the paper's low-quality data).
@@ -38,7 +39,7 @@ pub struct CollectArgs {
     noise: Vec<f32>,
     /// Rollouts: draw chains from these tasks only (comma-separated; default: all).
     #[arg(long, value_delimiter = ',', requires = "policy")]
-    tasks: Vec<String>,
+    tasks: Vec<Task>,
     /// Rollouts: steps per subtask before it counts as failed.
     #[arg(long, default_value_t = 240, requires = "policy")]
     ep_len: u32,
@@ -215,7 +216,7 @@ pub fn run_collect(args: CollectArgs) -> Result<()> {
     if let Some(run) = &args.policy {
         return run_rollouts(&args, run);
     }
-    let mut recipe = Recipe::load(&args.recipe)?;
+    let mut recipe = args.recipe.load()?;
     if let Some(s) = args.seed {
         recipe.seed = s;
     }

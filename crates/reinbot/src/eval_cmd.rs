@@ -41,7 +41,7 @@ pub struct EvalArgs {
     pub execution: ChunkExecution,
     /// Draw chains from these tasks only (comma-separated; default: all 33).
     #[arg(long, value_delimiter = ',')]
-    pub tasks: Vec<String>,
+    pub tasks: Vec<reinbot_sim::Task>,
     /// Tasks per chain (CALVIN: 5; 1 gives single-task success rates).
     #[arg(long, default_value_t = reinbot_eval::CALVIN_CHAIN_LEN)]
     pub chain_len: usize,

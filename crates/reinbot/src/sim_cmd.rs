@@ -20,7 +20,7 @@ pub enum SimCommand {
     /// Render both cameras (static | gripper, side by side) at the start of a task.
     Render {
         #[arg(long, default_value = "open_drawer")]
-        task: String,
+        task: Task,
         #[arg(long, default_value = "sim.png")]
         out: PathBuf,
         #[command(flatten)]
@@ -32,7 +32,7 @@ pub enum SimCommand {
     /// Record one scripted expert episode as a GIF (both cameras side by side).
     Demo {
         #[arg(long, default_value = "open_drawer")]
-        task: String,
+        task: Task,
         #[arg(long, default_value = "demo.gif")]
         out: PathBuf,
         #[command(flatten)]
@@ -55,8 +55,8 @@ pub enum SimCommand {
         #[arg(long, default_value_t = 0.3)]
         sloppiness: f32,
         /// Comma-separated task names (default: all).
-        #[arg(long)]
-        tasks: Option<String>,
+        #[arg(long, value_delimiter = ',')]
+        tasks: Vec<Task>,
         #[command(flatten)]
         common: Common,
         #[arg(long)]
@@ -135,16 +135,6 @@ fn load_config(path: &Path) -> Result<SimConfig> {
     })
 }
 
-fn parse_task(name: &str) -> Result<Task> {
-    Task::from_name(name).with_context(|| {
-        let names: Vec<String> = Task::all().iter().map(|t| t.name()).collect();
-        format!(
-            "unknown task `{name}`; expected one of: {}",
-            names.join(", ")
-        )
-    })
-}
-
 fn progress(len: u64, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(len);
     bar.set_style(
@@ -178,7 +168,6 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             common,
             scale,
         } => {
-            let task = parse_task(&task)?;
             let mut env = Env::new(common.sim_config()?)?;
             prepare(&mut env, task, common.seed)?;
             let [s, g] = env.render();
@@ -199,7 +188,6 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             sloppiness,
             scale,
         } => {
-            let task = parse_task(&task)?;
             let cfg = common.sim_config()?;
             let mut env = Env::new(cfg.clone())?;
             prepare(&mut env, task, common.seed)?;
@@ -242,13 +230,7 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             json,
         } => {
             let cfg = common.sim_config()?;
-            let tasks = match tasks {
-                Some(list) => list
-                    .split(',')
-                    .map(|t| parse_task(t.trim()))
-                    .collect::<Result<Vec<_>>>()?,
-                None => Task::all(),
-            };
+            let tasks = if tasks.is_empty() { Task::all() } else { tasks };
             if episodes == 0 {
                 bail!("--episodes must be at least 1");
             }

@@ -378,6 +378,19 @@ impl LeRobotDataset {
         })
     }
 
+    /// The robot's conventions stored beside the data (`meta/embodiment.toml`), if the dataset
+    /// has that file; a file that does not parse is an error naming it.
+    pub fn stored_embodiment(&self) -> Result<Option<reinbot_core::Embodiment>, DataError> {
+        let path = self.root.join(reinbot_core::embodiment::EMBODIMENT_FILE);
+        match std::fs::read_to_string(&path) {
+            Ok(text) => reinbot_core::Embodiment::from_toml_str(&text)
+                .map(Some)
+                .map_err(|m| DataError::Invalid(format!("{}: {m}", path.display()))),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(source) => Err(io_error(&path)(source)),
+        }
+    }
+
     pub fn root(&self) -> &Path {
         &self.root
     }

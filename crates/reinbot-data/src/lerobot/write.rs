@@ -69,9 +69,10 @@ impl WriterOptions {
     /// Options that keep `ds`'s frame rate, robot type, feature names and camera storage (a pass
     /// that rewrites a dataset, or merges or splits it). A video-backed `ds` gives video options
     /// with its codec, CRF and keyframe interval where `meta/info.json` names them (others
-    /// default to LeRobot's).
-    pub fn like(ds: &super::LeRobotDataset, overwrite: bool) -> Self {
-        Self {
+    /// default to LeRobot's). A stored `meta/embodiment.toml` that does not parse is an error,
+    /// not dropped from the copy.
+    pub fn like(ds: &super::LeRobotDataset, overwrite: bool) -> Result<Self, DataError> {
+        Ok(Self {
             fps: ds.fps(),
             video: ds
                 .features()
@@ -86,10 +87,9 @@ impl WriterOptions {
                 .filter(|(_, f)| !f.names.is_null())
                 .map(|(k, f)| (k.clone(), f.names.clone()))
                 .collect(),
-            // A stored file that does not parse is reported where the dataset is used.
-            embodiment: crate::embodiment::stored(ds.root()).ok().flatten(),
+            embodiment: ds.stored_embodiment()?,
             ..Default::default()
-        }
+        })
     }
 }
 
