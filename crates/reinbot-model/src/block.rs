@@ -14,6 +14,8 @@ use crate::rows::{on_row_halves, token_rows};
 pub enum Activation {
     Relu,
     Gelu,
+    /// `x · sigmoid(1.702 x)`, OpenAI CLIP's.
+    QuickGelu,
 }
 
 impl Activation {
@@ -21,6 +23,7 @@ impl Activation {
         match self {
             Activation::Relu => relu(x),
             Activation::Gelu => gelu(x),
+            Activation::QuickGelu => x.clone() * burn::tensor::activation::sigmoid(x * 1.702),
         }
     }
 }
@@ -74,6 +77,27 @@ impl BlockConfig {
 }
 
 impl Block {
+    /// A block from its layers, e.g. a pretrained checkpoint's (pre-norm: `ln_attn`, attention,
+    /// residual; `ln_mlp`, `fc`, activation, `proj`, residual).
+    pub fn from_parts(
+        ln_attn: LayerNorm,
+        attn: Attention,
+        ln_mlp: LayerNorm,
+        fc: Linear,
+        proj: Linear,
+        activation: Activation,
+    ) -> Self {
+        Self {
+            ln_attn,
+            attn,
+            ln_mlp,
+            fc,
+            proj,
+            dropout: DropoutConfig::new(0.0).init(),
+            activation,
+        }
+    }
+
     /// `x`: [batch, tokens, hidden]; `blocked`: [batch or 1, tokens, tokens], true where a token
     /// may not attend.
     pub fn forward(&self, x: Tensor<3>, blocked: Option<Tensor<3, Bool>>) -> Tensor<3> {
@@ -134,6 +158,10 @@ impl Stack {
             blocks: (0..layers).map(|_| block.init(device)).collect(),
             ln_out: LayerNormConfig::new(block.hidden).init(device),
         }
+    }
+
+    pub fn from_parts(blocks: Vec<Block>, ln_out: LayerNorm) -> Self {
+        Self { blocks, ln_out }
     }
 
     pub fn forward(&self, mut x: Tensor<3>, blocked: Option<Tensor<3, Bool>>) -> Tensor<3> {

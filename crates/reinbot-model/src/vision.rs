@@ -61,6 +61,24 @@ impl Vit {
         }
     }
 
+    /// A ViT from its parts: the patch embedding on patches flattened as [`patchify`] does, the
+    /// CLS token [1, 1, width] and one position table [1, 1 + patches, width].
+    pub fn from_parts(
+        patch_embed: Linear,
+        cls: Tensor<3>,
+        positions: Tensor<3>,
+        blocks: Stack,
+        patch: usize,
+    ) -> Self {
+        Self {
+            patch_embed,
+            cls: Param::from_tensor(cls),
+            positions: vec![Param::from_tensor(positions)],
+            blocks,
+            patch,
+        }
+    }
+
     /// `images`: [n, 3, h, w] from `camera` → [n, 1 + patches, width], CLS first.
     pub fn forward(&self, images: Tensor<4>, camera: usize) -> Tensor<3> {
         let n = images.dims()[0];

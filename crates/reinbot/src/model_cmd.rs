@@ -19,13 +19,40 @@ pub enum ModelCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Sentence embeddings from MiniLM (unit vectors, 384-d) as JSON lines.
+    /// Sentence embeddings as JSON lines: MiniLM's (unit vectors, 384-d), or with
+    /// `--text-weights` CLIP's text tower (token ids and the pooled, projected feature).
     Embed {
         sentences: Vec<String>,
-        /// The unpacked model folder [default: as fetch-minilm].
-        #[arg(long)]
+        /// The unpacked MiniLM folder [default: as fetch-minilm].
+        #[arg(long, conflicts_with = "text_weights")]
         dir: Option<PathBuf>,
+        /// A CLIP folder as `transformers` saves it (`huggingface-cli download
+        /// openai/clip-vit-base-patch32 --local-dir DIR`): config.json, model.safetensors,
+        /// vocab.json, merges.txt.
+        #[arg(long)]
+        text_weights: Option<PathBuf>,
+        /// With --text-weights: every token's last hidden state as `hidden`.
+        #[arg(long, requires = "text_weights")]
+        all_tokens: bool,
     },
+    /// A pretrained MAE ViT's features of PNG frames, one JSON line each: the CLS token and the
+    /// mean of the patch tokens (`--all-tokens`: every token), as `ViTMAEModel` gives them.
+    EncodeImage(EncodeImageArgs),
+}
+
+#[derive(Args)]
+pub struct EncodeImageArgs {
+    /// PNG frames, each of the encoder's input size (`size` in preprocessor_config.json).
+    #[arg(required = true)]
+    images: Vec<PathBuf>,
+    /// A folder as `transformers` saves ViT-MAE (`huggingface-cli download
+    /// facebook/vit-mae-base --local-dir DIR`): config.json, model.safetensors,
+    /// preprocessor_config.json.
+    #[arg(long)]
+    vision_weights: PathBuf,
+    /// Print every token's features ([1 + patches][hidden]) as `tokens`.
+    #[arg(long)]
+    all_tokens: bool,
 }
 
 #[derive(Args)]
@@ -67,6 +94,7 @@ fn default_minilm_dir() -> PathBuf {
 
 pub fn run(cmd: ModelCommand) -> Result<()> {
     match cmd {
+        ModelCommand::EncodeImage(args) => encode_image(&args),
         ModelCommand::Summary(args) => {
             let mut cfg = resolve_config(args.preset, args.config.as_ref())?;
             if args.gr1 {
@@ -103,7 +131,13 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
             println!("{}", dir.display());
             Ok(())
         }
-        ModelCommand::Embed { sentences, dir } => {
+        ModelCommand::Embed {
+            sentences,
+            text_weights: Some(weights),
+            all_tokens,
+            ..
+        } => embed_clip(&sentences, &weights, all_tokens),
+        ModelCommand::Embed { sentences, dir, .. } => {
             let dir = dir.unwrap_or_else(default_minilm_dir);
             if !dir.join("model.safetensors").exists() {
                 bail!(
@@ -128,4 +162,59 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn encode_image(args: &EncodeImageArgs) -> Result<()> {
+    let encoder = reinbot_model::MaeEncoder::load(&args.vision_weights, &Device::flex())?;
+    for path in &args.images {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let frame = reinbot_core::image::decode_png(&bytes)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let pixels = encoder
+            .pixel_values(std::slice::from_ref(&frame))
+            .with_context(|| path.display().to_string())?;
+        let features = encoder.features(pixels);
+        let [_, tokens, hidden] = features.dims();
+        let values = values(features.reshape([tokens, hidden]))?;
+        let rows: Vec<&[f32]> = values.chunks_exact(hidden).collect();
+        let mean_patch: Vec<f32> = (0..hidden)
+            .map(|j| rows[1..].iter().map(|r| r[j]).sum::<f32>() / (tokens - 1).max(1) as f32)
+            .collect();
+        let mut line = serde_json::json!({
+            "image": path.display().to_string(),
+            "cls": rows[0],
+            "mean_patch": mean_patch,
+        });
+        if args.all_tokens {
+            line["tokens"] = serde_json::json!(rows);
+        }
+        println!("{line}");
+    }
+    Ok(())
+}
+
+fn values(t: Tensor<2>) -> Result<Vec<f32>> {
+    t.into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))
+}
+
+fn embed_clip(sentences: &[String], weights: &std::path::Path, all_tokens: bool) -> Result<()> {
+    let clip = reinbot_model::ClipText::load(weights, &Device::flex())?;
+    for s in sentences {
+        let f = clip.encode(s)?;
+        let width = f.embedding.dims()[0];
+        let mut line = serde_json::json!({
+            "text": s,
+            "ids": f.ids,
+            "embedding": values(f.embedding.reshape([1, width]))?,
+        });
+        if all_tokens {
+            let d = f.hidden.dims()[1];
+            let v = values(f.hidden)?;
+            line["hidden"] = serde_json::json!(v.chunks_exact(d).collect::<Vec<_>>());
+        }
+        println!("{line}");
+    }
+    Ok(())
 }

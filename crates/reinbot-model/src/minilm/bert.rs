@@ -1,14 +1,14 @@
 //! A BERT encoder (post-norm, exact-erf GELU) as Hugging Face's `BertModel` computes it, with
 //! weights read from its safetensors names.
 
-use burn::module::Param;
-use burn::nn::{Embedding, EmbeddingConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{Embedding, LayerNorm, Linear};
 use burn::prelude::*;
 use burn::tensor::activation::gelu;
 use safetensors::SafeTensors;
 
 use crate::ModelError;
 use crate::attention::{Attention, AttentionConfig};
+use crate::hf_weights::HfWeights;
 
 /// The fields of HF `config.json` that matter here.
 #[derive(Debug, Clone, serde::Deserialize)]
@@ -42,75 +42,6 @@ pub struct Bert {
     layers: Vec<BertLayer>,
 }
 
-/// Reads named f32 tensors from a safetensors file, checking shapes.
-struct Weights<'a> {
-    file: &'a SafeTensors<'a>,
-    path: &'a str,
-    device: &'a Device,
-}
-
-impl Weights<'_> {
-    fn get<const D: usize>(&self, name: &str, shape: [usize; D]) -> Result<Tensor<D>, ModelError> {
-        let err = |message: String| ModelError::File {
-            path: self.path.into(),
-            message,
-        };
-        let view = self
-            .file
-            .tensor(name)
-            .map_err(|_| err(format!("tensor `{name}` is missing")))?;
-        if view.dtype() != safetensors::Dtype::F32 {
-            return Err(err(format!(
-                "tensor `{name}` is {:?}, expected F32",
-                view.dtype()
-            )));
-        }
-        if view.shape() != shape {
-            return Err(err(format!(
-                "tensor `{name}` has shape {:?}, expected {shape:?}",
-                view.shape()
-            )));
-        }
-        let values: Vec<f32> = view
-            .data()
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
-        Ok(Tensor::from_data(
-            TensorData::new(values, shape),
-            self.device,
-        ))
-    }
-
-    /// A PyTorch Linear ([out, in] weight) as Burn's ([in, out]).
-    fn linear(&self, prefix: &str, d_in: usize, d_out: usize) -> Result<Linear, ModelError> {
-        let mut lin = LinearConfig::new(d_in, d_out).init(self.device);
-        lin.weight = Param::from_tensor(
-            self.get(&format!("{prefix}.weight"), [d_out, d_in])?
-                .transpose(),
-        );
-        lin.bias = Some(Param::from_tensor(
-            self.get(&format!("{prefix}.bias"), [d_out])?,
-        ));
-        Ok(lin)
-    }
-
-    fn layer_norm(&self, prefix: &str, d: usize, eps: f64) -> Result<LayerNorm, ModelError> {
-        let mut ln = LayerNormConfig::new(d).with_epsilon(eps).init(self.device);
-        ln.gamma = Param::from_tensor(self.get(&format!("{prefix}.weight"), [d])?);
-        ln.beta = Some(Param::from_tensor(
-            self.get(&format!("{prefix}.bias"), [d])?,
-        ));
-        Ok(ln)
-    }
-
-    fn embedding(&self, name: &str, n: usize, d: usize) -> Result<Embedding, ModelError> {
-        let mut e = EmbeddingConfig::new(n, d).init(self.device);
-        e.weight = Param::from_tensor(self.get(name, [n, d])?);
-        Ok(e)
-    }
-}
-
 impl Bert {
     /// Loads `model.safetensors` laid out as HF `BertModel` (names without a `bert.` prefix).
     pub fn load(
@@ -132,7 +63,7 @@ impl Bert {
             path: path.into(),
             message: format!("not a safetensors file: {e}"),
         })?;
-        let w = Weights {
+        let w = HfWeights {
             file: &file,
             path,
             device,
