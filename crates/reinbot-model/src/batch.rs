@@ -180,9 +180,11 @@ pub fn synthetic_batch(
         .collect();
     let language = match cfg.text.encoder {
         crate::config::TextEncoderKind::Learned => words_batch(&instructions, &cfg.text, device),
-        crate::config::TextEncoderKind::Pretrained => LanguageInput::Features(
-            normal(vec![batch, cfg.text.feature_dim]).reshape([batch, cfg.text.feature_dim]),
-        ),
+        crate::config::TextEncoderKind::Pretrained | crate::config::TextEncoderKind::Random => {
+            LanguageInput::Features(
+                normal(vec![batch, cfg.text.feature_dim]).reshape([batch, cfg.text.feature_dim]),
+            )
+        }
     };
     // Smooth colour ramps, so that a small model can learn to predict them.
     let images = |size: [usize; 2]| {

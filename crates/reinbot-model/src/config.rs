@@ -2,6 +2,8 @@
 //! of them; the named presets (`tiny`, `small`, `paper`) are in [`crate::PresetSpec`].
 
 pub use reinbot_core::{Preset, RtgConditioning};
+use std::path::PathBuf;
+
 use serde::{Deserialize, Serialize};
 
 use crate::ModelError;
@@ -43,6 +45,10 @@ pub struct VisionConfig {
     pub mlp_ratio: usize,
     /// Frozen (pretrained, e.g. MAE ViT-B/16): no gradients, features may be cached.
     pub frozen: bool,
+    /// The ViT-MAE folder (as `transformers` saves it) a frozen ViT starts from; its sizes and
+    /// input size override the ones above. None: random initial weights.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<PathBuf>,
 }
 
 /// GR-1's perceiver resampler: `latents` tokens per camera and frame.
@@ -61,9 +67,19 @@ pub enum TextEncoderKind {
     /// A learned embedding over hashed words, trained with the policy (default; needs no
     /// download).
     Learned,
-    /// Features from a frozen pretrained sentence encoder (MiniLM, CLIP text), computed once
-    /// per distinct instruction outside the network.
+    /// Features from a frozen pretrained sentence encoder (CLIP's text tower from
+    /// `text.weights`, else MiniLM), computed once per distinct instruction outside the network.
     Pretrained,
+    /// A fixed random vector per instruction (a stand-in for a pretrained encoder where none is
+    /// at hand; it tells instructions apart but knows nothing of their meaning).
+    Random,
+}
+
+impl TextEncoderKind {
+    /// Whether the network takes sentence features computed outside it (not word ids).
+    pub fn takes_features(self) -> bool {
+        !matches!(self, TextEncoderKind::Learned)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -76,6 +92,10 @@ pub struct TextConfig {
     pub max_words: usize,
     /// Width of a pretrained encoder's features (MiniLM 384, CLIP 512).
     pub feature_dim: usize,
+    /// The CLIP folder (as `transformers` saves `CLIPModel` or its text tower) whose projected
+    /// EOS feature a `pretrained` encoder gives. None: MiniLM.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<PathBuf>,
 }
 
 /// What the proprioceptive state and the action look like.

@@ -9,7 +9,7 @@
 //! Layers (`attention`, `block`, `rows`, `random`) sit below the parts of the network (`vision`,
 //! `text`, `backbone`, heads), which sit below [`ReinboT`] (`model`), below the loss, the batch
 //! and the data-parallel step (`parallel`). The modules are private: what a user needs is
-//! re-exported here; [`config`], [`checkpoint`], [`minilm`] and [`bench`](mod@bench) are public as a whole.
+//! re-exported here; [`config`], [`checkpoint`], [`encoders`], [`minilm`] and [`bench`](mod@bench) are public as a whole.
 
 mod allocator;
 mod attention;
@@ -22,6 +22,7 @@ pub mod checkpoint;
 mod clip;
 pub mod config;
 mod cvae;
+pub mod encoders;
 mod hf_weights;
 mod image_decoder;
 mod layout;
@@ -58,6 +59,7 @@ pub use policy::{NetworkPolicy, Plan};
 pub use presets::{PresetSpec, TrainingDefaults};
 pub use reinbot_core::Preset;
 pub use text::{LanguageInput, PAD as PAD_WORD, START as START_WORD, hash_words, words_batch};
+pub use vision::Vit;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {

@@ -109,7 +109,7 @@ impl MaeEncoder {
     /// Reads `dir` as `save_pretrained` writes `ViTMAEModel` or `ViTMAEForPreTraining` (whose
     /// names carry a `vit.` prefix; the decoder's tensors are not read).
     pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
-        let config: MaeConfig = read_json(&dir.join("config.json"))?;
+        let config = MaeConfig::read(dir)?;
         let preprocess: Preprocess = read_json(&dir.join("preprocessor_config.json"))?;
         let cfg_path = dir.join("config.json");
         if config.hidden_act != "gelu" {
@@ -142,23 +142,39 @@ impl MaeEncoder {
             ""
         };
         let vit = load_vit(&w, prefix, &config)?;
-        Ok(Self {
+        let encoder = Self {
             config,
             preprocess,
             vit,
             device: device.clone(),
-        })
+        };
+        let side = encoder.config.image_size;
+        if encoder.input_size() != (side, side) {
+            let (h, w) = encoder.input_size();
+            return Err(file_error(
+                &dir.join("preprocessor_config.json"),
+                format!(
+                    "size {w}x{h} differs from config.json's image_size {side}: the position \
+                     table is not interpolated, so give the processor the model's size"
+                ),
+            ));
+        }
+        Ok(encoder)
     }
 
-    /// Frames → pixel values [n, 3, h, w]. Frames must already have the encoder's size:
-    /// resizing is not done here, and a frame of another size is an error that says so.
-    pub fn pixel_values(&self, frames: &[Image]) -> Result<Tensor<4>, ModelError> {
-        let side = self.config.image_size;
-        let (h, w) = match (self.preprocess.do_resize, self.preprocess.size) {
+    /// The frame size the encoder takes, (height, width).
+    pub fn input_size(&self) -> (usize, usize) {
+        match (self.preprocess.do_resize, self.preprocess.size) {
             (true, Some(s)) => s.height_width(),
-            _ => (side, side),
-        };
-        let p = &self.preprocess;
+            _ => (self.config.image_size, self.config.image_size),
+        }
+    }
+
+    /// Frames → [n, 3, h, w] in [0, 1], the input of [`MaeEncoder::into_unit_vit`]. Frames
+    /// must already have the encoder's size: a frame of another size is an error that says so
+    /// (training resizes each camera to it).
+    pub fn unit_frames(&self, frames: &[Image]) -> Result<Tensor<4>, ModelError> {
+        let (h, w) = self.input_size();
         let mut values = Vec::with_capacity(frames.len() * 3 * h * w);
         for (i, f) in frames.iter().enumerate() {
             if (f.height as usize, f.width as usize) != (h, w) {
@@ -168,16 +184,7 @@ impl MaeEncoder {
                 )));
             }
             for c in 0..3 {
-                for px in f.data.chunks_exact(3) {
-                    let mut v = px[c] as f32;
-                    if p.do_rescale {
-                        v *= p.rescale_factor;
-                    }
-                    if p.do_normalize {
-                        v = (v - p.image_mean[c]) / p.image_std[c];
-                    }
-                    values.push(v);
-                }
+                values.extend(f.data.chunks_exact(3).map(|px| px[c] as f32 / 255.0));
             }
         }
         Ok(Tensor::from_data(
@@ -186,9 +193,30 @@ impl MaeEncoder {
         ))
     }
 
-    /// Pixel values [n, 3, h, w] → the last hidden state [n, 1 + patches, hidden], CLS first.
-    pub fn features(&self, pixels: Tensor<4>) -> Tensor<3> {
-        self.vit.forward(pixels, 0)
+    /// The encoder as a [`Vit`] on frames in [0, 1] (reinbot's image input) for `cameras`
+    /// cameras, CLS first as `ViTMAEModel`'s last hidden state: the processor's rescale and
+    /// mean/std folded into the patch embedding, the position table shared.
+    pub fn into_unit_vit(self, cameras: usize) -> Vit {
+        let p = &self.preprocess;
+        let rescale = if p.do_rescale { p.rescale_factor } else { 1.0 };
+        let (mut scale, mut shift) = ([255.0 * rescale; 3], [0.0; 3]);
+        if p.do_normalize {
+            for c in 0..3 {
+                scale[c] /= p.image_std[c];
+                shift[c] = -p.image_mean[c] / p.image_std[c];
+            }
+        }
+        self.vit
+            .with_input_affine(scale, shift)
+            .shared_by(cameras)
+            .no_grad()
+    }
+}
+
+impl MaeConfig {
+    /// `dir/config.json`.
+    pub fn read(dir: &Path) -> Result<Self, ModelError> {
+        read_json(&dir.join("config.json"))
     }
 }
 

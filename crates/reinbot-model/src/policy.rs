@@ -109,7 +109,7 @@ impl NetworkPolicy {
             .map(|s| s.to_string())
             .collect();
         if !missing.is_empty() {
-            let f = crate::minilm::sentence_features(&missing, cfg.feature_dim)?;
+            let f = crate::encoders::sentence_features(cfg, &missing)?;
             self.text.extend(f);
         }
         let dim = cfg.feature_dim;

@@ -62,6 +62,7 @@ fn small() -> PresetSpec {
                 heads: 4,
                 mlp_ratio: 2,
                 frozen: false,
+                weights: None,
             },
             resampler: ResamplerConfig {
                 latents: 9,
@@ -74,6 +75,7 @@ fn small() -> PresetSpec {
                 vocab: 2048,
                 max_words: 16,
                 feature_dim: 384,
+                weights: None,
             },
             embodiment: EmbodimentConfig {
                 state_arm_dim: 6,

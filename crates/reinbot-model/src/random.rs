@@ -28,7 +28,7 @@ pub fn with_stream<R>(seed: u64, f: impl FnOnce() -> R) -> R {
 }
 
 /// SplitMix64's output function: a bijective mix of a 64-bit counter.
-fn mix(mut z: u64) -> u64 {
+pub(crate) fn mix(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)

@@ -79,7 +79,7 @@ impl ReinboT {
             tokens_per_step: cfg.layout().tokens_per_step(),
             history: cfg.backbone.history,
             modules,
-            external_text_encoder: cfg.text.encoder == crate::config::TextEncoderKind::Pretrained,
+            external_text_encoder: cfg.text.encoder.takes_features(),
         }
     }
 }

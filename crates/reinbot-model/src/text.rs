@@ -76,7 +76,7 @@ impl TextEncoder {
                 words: Some(EmbeddingConfig::new(cfg.vocab, hidden).init(device)),
                 project: LinearConfig::new(hidden, hidden).init(device),
             },
-            TextEncoderKind::Pretrained => Self {
+            TextEncoderKind::Pretrained | TextEncoderKind::Random => Self {
                 words: None,
                 project: LinearConfig::new(cfg.feature_dim, hidden).init(device),
             },

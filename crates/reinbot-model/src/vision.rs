@@ -61,7 +61,7 @@ impl Vit {
         }
     }
 
-    /// A ViT from its parts: the patch embedding on patches flattened as [`patchify`] does, the
+    /// A ViT from its parts: the patch embedding on patches flattened as `patchify` does, the
     /// CLS token [1, 1, width] and one position table [1, 1 + patches, width].
     pub fn from_parts(
         patch_embed: Linear,
@@ -77,6 +77,40 @@ impl Vit {
             blocks,
             patch,
         }
+    }
+
+    /// The same ViT on images `x` where it expected `scale·x + shift` per channel: the affine
+    /// map folded into the patch embedding (exact, so preprocessing costs nothing per frame).
+    pub fn with_input_affine(mut self, scale: [f32; 3], shift: [f32; 3]) -> Self {
+        let w = self.patch_embed.weight.val();
+        let [k, d] = w.dims();
+        let device = w.device();
+        let per_input = |v: [f32; 3]| {
+            let values: Vec<f32> = (0..k).map(|i| v[i % 3]).collect();
+            Tensor::<1>::from_data(TensorData::new(values, [k]), &device)
+        };
+        let bias = match &self.patch_embed.bias {
+            Some(b) => b.val(),
+            None => Tensor::zeros([d], &device),
+        };
+        let bias = bias
+            + per_input(shift)
+                .reshape([1, k])
+                .matmul(w.clone())
+                .reshape([d]);
+        let weight = w * per_input(scale).reshape([k, 1]);
+        self.patch_embed.weight = Param::from_tensor(weight);
+        self.patch_embed.bias = Some(Param::from_tensor(bias));
+        self
+    }
+
+    /// The ViT with its first camera's position table given to each of `cameras` cameras.
+    pub fn shared_by(mut self, cameras: usize) -> Self {
+        let table = self.positions[0].val();
+        self.positions = (0..cameras)
+            .map(|_| Param::from_tensor(table.clone()))
+            .collect();
+        self
     }
 
     /// `images`: [n, 3, h, w] from `camera` → [n, 1 + patches, width], CLS first.
@@ -209,5 +243,42 @@ impl VisionEncoder {
     /// Frames of `camera` [n, 3, h, w] → tokens [n, latents + 1, hidden].
     pub fn encode(&self, images: Tensor<4>, camera: usize) -> Tensor<3> {
         self.tokens(self.features(images, camera))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::CameraConfig;
+
+    #[test]
+    fn an_input_affine_folded_into_the_patch_embedding_changes_no_output() {
+        let device = Device::flex();
+        device.seed(4);
+        let cfg = VisionConfig {
+            patch: 4,
+            width: 16,
+            layers: 1,
+            heads: 2,
+            mlp_ratio: 2,
+            frozen: true,
+            weights: None,
+        };
+        let cam = CameraConfig {
+            key: "cam".into(),
+            size: [8, 12],
+        };
+        let vit = Vit::new(&cfg, &[cam], &device);
+        let (scale, shift) = ([4.4f32, 4.5, 4.6], [-2.1f32, -2.0, -1.8]);
+        let x = Tensor::<4>::random([2, 3, 8, 12], burn::tensor::Distribution::Default, &device);
+        let affine = |c: usize| x.clone().narrow(1, c, 1) * scale[c] + shift[c];
+        let normalised = Tensor::cat((0..3).map(affine).collect(), 1);
+        let expected = vit.forward(normalised, 0);
+        let got = vit
+            .with_input_affine(scale, shift)
+            .shared_by(2)
+            .forward(x, 1);
+        let diff: f32 = (got - expected).abs().max().into_scalar::<f32>();
+        assert!(diff < 1e-4, "{diff}");
     }
 }

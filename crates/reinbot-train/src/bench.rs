@@ -47,10 +47,8 @@ pub fn bench_train(
             let mut cfg =
                 TrainConfig::for_preset(preset, dataset, &scratch.join(format!("{preset}-{name}")));
             cfg.fit_to_dataset(&ds)?;
-            if preset == reinbot_core::Preset::Paper {
-                // The benchmark has no CLIP text tower; the learned encoder stands in.
-                cfg.model.text.encoder = reinbot_model::config::TextEncoderKind::Learned;
-            }
+            // Speed does not depend on what the weights are: random frozen encoders stand in.
+            cfg.random_encoders = true;
             cfg.model.vision.frozen = frozen;
             cfg.data.feature_cache = cache;
             // The cache holds unshifted frames; augmentation is off in all three for a fair race.

@@ -8,6 +8,7 @@ use reinbot_core::vocab::{
 };
 use reinbot_core::{CameraChoice, Embodiment};
 pub use reinbot_core::{Stage, Variant};
+use reinbot_model::config::TextEncoderKind;
 use reinbot_model::{ModelConfig, PresetSpec};
 use serde::{Deserialize, Serialize};
 
@@ -121,6 +122,11 @@ pub struct TrainConfig {
     pub val_every: usize,
     /// Windows used per validation pass.
     pub val_windows: usize,
+    /// Where the model asks for pretrained encoders but names no weights: freeze a randomly
+    /// initialised ViT and give each instruction a fixed random vector (a smoke test of the
+    /// pipeline at the real sizes; the features mean nothing).
+    #[serde(default)]
+    pub random_encoders: bool,
 }
 
 impl TrainConfig {
@@ -174,7 +180,52 @@ impl TrainConfig {
             log_every: 10,
             val_every: 200,
             val_windows: 256,
+            random_encoders: false,
         }
+    }
+
+    /// Names the pretrained encoders' folders (`None` keeps the config's): a ViT-MAE folder
+    /// freezes the ViT at its weights, a CLIP folder makes the text features CLIP's. The model's
+    /// sizes are then fitted to the weights; the lines that say what changed, to be printed.
+    pub fn use_encoders(
+        &mut self,
+        vision: Option<&Path>,
+        text: Option<&Path>,
+    ) -> Result<Vec<String>, TrainError> {
+        let mut changed = Vec::new();
+        // Absolute, so that the run's config and the model find them from anywhere.
+        let absolute = |dir: &Path, flag: &str| {
+            std::fs::canonicalize(dir).map_err(|e| TrainError::Config {
+                path: flag.into(),
+                message: format!("{}: {e}", dir.display()),
+            })
+        };
+        let vision = vision
+            .map(|d| absolute(d, "model.vision.weights"))
+            .transpose()?;
+        let text = text
+            .map(|d| absolute(d, "model.text.weights"))
+            .transpose()?;
+        if let Some(dir) = vision {
+            if !self.model.vision.frozen {
+                changed.push("vision.frozen = true (pretrained weights stay frozen)".into());
+                self.model.vision.frozen = true;
+                self.data.feature_cache = true;
+            }
+            self.model.vision.weights = Some(dir);
+        }
+        if let Some(dir) = text {
+            if self.model.text.encoder != TextEncoderKind::Pretrained {
+                changed.push(format!(
+                    "text.encoder = \"pretrained\" (was \"{}\")",
+                    format!("{:?}", self.model.text.encoder).to_lowercase()
+                ));
+                self.model.text.encoder = TextEncoderKind::Pretrained;
+            }
+            self.model.text.weights = Some(dir);
+        }
+        changed.extend(reinbot_model::encoders::fit_to_weights(&mut self.model)?);
+        Ok(changed)
     }
 
     /// Keeps only the cameras `choice` names (dataset keys, or their last part: `corner` for
@@ -349,6 +400,13 @@ impl TrainConfig {
                 }
             }
             Variant::Gr1 | Variant::Rwr => m.rtg = None,
+        }
+        if self.random_encoders {
+            if m.text.encoder == TextEncoderKind::Pretrained && m.text.weights.is_none() {
+                m.text.encoder = TextEncoderKind::Random;
+            }
+        } else if let Some(e) = reinbot_model::encoders::missing_weights(&m) {
+            return Err(e.into());
         }
         m.validate()?;
         Ok(m)

@@ -451,7 +451,8 @@ impl TrainData {
             reinbot_model::config::TextEncoderKind::Learned => {
                 words_batch(&instructions, &m.text, device)
             }
-            reinbot_model::config::TextEncoderKind::Pretrained => {
+            reinbot_model::config::TextEncoderKind::Pretrained
+            | reinbot_model::config::TextEncoderKind::Random => {
                 let table = text.ok_or_else(|| TrainError::Config {
                     path: "model.text.encoder".into(),
                     message: "pretrained text needs its feature table".into(),

@@ -30,12 +30,12 @@ impl FeatureSource {
     ) -> Result<Self, TrainError> {
         let frames =
             (model.vision.frozen && cfg.data.feature_cache).then(|| Mutex::new(HashMap::new()));
-        let text = if model.text.encoder == reinbot_model::config::TextEncoderKind::Pretrained {
+        let text = if model.text.encoder.takes_features() {
             let mut instructions: Vec<String> = data.loader.dataset().tasks().to_vec();
             instructions.push(String::new());
-            Some(reinbot_model::minilm::sentence_features(
+            Some(reinbot_model::encoders::sentence_features(
+                &model.text,
                 &instructions,
-                model.text.feature_dim,
             )?)
         } else {
             None

@@ -125,6 +125,9 @@ pub fn initial_network(cfg: &TrainConfig, device: &Device) -> Result<ReinboT, Tr
         let dir = model_dir(init)?;
         checkpoint::load_weights(&mut net, &dir.join(checkpoint::WEIGHTS))?;
         tracing::info!("starting from {}", dir.display());
+    } else if let Some(dir) = &model_cfg.vision.weights {
+        reinbot_model::encoders::load_vision_weights(&mut net, device)?;
+        tracing::info!("frozen ViT from {}", dir.display());
     }
     Ok(net)
 }

@@ -166,14 +166,20 @@ pub fn run(cmd: ModelCommand) -> Result<()> {
 
 fn encode_image(args: &EncodeImageArgs) -> Result<()> {
     let encoder = reinbot_model::MaeEncoder::load(&args.vision_weights, &Device::flex())?;
+    let mut frames = Vec::new();
     for path in &args.images {
         let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
         let frame = reinbot_core::image::decode_png(&bytes)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let pixels = encoder
-            .pixel_values(std::slice::from_ref(&frame))
+            .unit_frames(std::slice::from_ref(&frame))
             .with_context(|| path.display().to_string())?;
-        let features = encoder.features(pixels);
+        frames.push(pixels);
+    }
+    // The ViT as training and acting run it: on frames in [0, 1], preprocessing folded in.
+    let vit = encoder.into_unit_vit(1);
+    for (path, pixels) in args.images.iter().zip(frames) {
+        let features = vit.forward(pixels, 0);
         let [_, tokens, hidden] = features.dims();
         let values = values(features.reshape([tokens, hidden]))?;
         let rows: Vec<&[f32]> = values.chunks_exact(hidden).collect();

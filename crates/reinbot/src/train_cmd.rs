@@ -39,6 +39,21 @@ pub struct TrainArgs {
     /// states and the blocks' poses), as the robot's state is given.
     #[arg(long)]
     scene_state: bool,
+    /// The frozen image encoder: a ViT-MAE folder as transformers saves it (config.json,
+    /// model.safetensors, preprocessor_config.json). The paper's: `huggingface-cli download
+    /// facebook/vit-mae-base --local-dir DIR`. Its sizes and input size override the preset's.
+    #[arg(long, value_name = "DIR")]
+    vision_weights: Option<PathBuf>,
+    /// The frozen text encoder: a CLIP folder as transformers saves it (config.json,
+    /// model.safetensors, vocab.json, merges.txt). The paper's: `huggingface-cli download
+    /// openai/clip-vit-base-patch32 --local-dir DIR`.
+    #[arg(long, value_name = "DIR")]
+    text_weights: Option<PathBuf>,
+    /// Where the model asks for pretrained encoders and none are given, freeze a random ViT
+    /// and give each instruction a fixed random vector (checks the pipeline at the real sizes;
+    /// the result means nothing).
+    #[arg(long)]
+    random_encoders: bool,
     /// Continue the run in --out from its latest checkpoint.
     #[arg(long)]
     resume: bool,
@@ -92,6 +107,13 @@ pub fn resolve(args: &TrainArgs) -> Result<TrainConfig> {
     if args.scene_state {
         cfg.use_scene_state(&ds)?;
     }
+    cfg.random_encoders |= args.random_encoders;
+    let fitted = cfg.use_encoders(args.vision_weights.as_deref(), args.text_weights.as_deref())?;
+    for line in fitted {
+        eprintln!("encoders: {line}");
+    }
+    // Refuses missing weights (saying where to get them) before anything is written.
+    cfg.resolved_model()?;
     Ok(cfg)
 }
 

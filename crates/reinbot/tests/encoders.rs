@@ -2,7 +2,9 @@
 //! ViT-MAE and CLIP text tower made and saved by transformers 5.24.1 itself (PyPI, in
 //! target/transformers-venv on first use). `reinbot model encode-image` gives `ViTMAEModel`'s
 //! last hidden state on the same PNG frames; `reinbot model embed --text-weights` gives
-//! `CLIPTokenizer`'s ids and `CLIPTextModelWithProjection`'s states and features.
+//! `CLIPTokenizer`'s ids and `CLIPTextModelWithProjection`'s states and features; `train
+//! --preset paper` starts from the two folders, checkpoints, resumes and acts, and without them
+//! says where to get the paper's.
 
 mod common;
 
@@ -34,6 +36,16 @@ fn worst(a: &serde_json::Value, b: &serde_json::Value) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Runs the peer `script` (in clients/transformers) to make its model in `out`.
+fn make(python: &std::path::Path, script: &str, out: &std::path::Path) {
+    let o = Command::new(python)
+        .arg(common::repo().join("clients/transformers").join(script))
+        .arg(out)
+        .output()
+        .unwrap();
+    ok(o, script);
+}
+
 fn json_lines(o: &std::process::Output) -> Vec<serde_json::Value> {
     String::from_utf8_lossy(&o.stdout)
         .lines()
@@ -46,14 +58,7 @@ fn a_transformers_clip_text_tower_tokenizes_and_embeds_as_transformers_does() {
     let python = common::python312_venv("transformers-venv", PEER);
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path();
-    ok(
-        Command::new(&python)
-            .arg(common::repo().join("clients/transformers/clip_text_peer.py"))
-            .arg(out)
-            .output()
-            .unwrap(),
-        "transformers makes the text tower",
-    );
+    make(&python, "clip_text_peer.py", out);
     let expected: Vec<serde_json::Value> =
         serde_json::from_str(&std::fs::read_to_string(out.join("expected.json")).unwrap()).unwrap();
     let model = out.join("model");
@@ -88,14 +93,7 @@ fn a_transformers_vit_mae_loads_and_matches_its_features() {
     let python = common::python312_venv("transformers-venv", PEER);
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path();
-    ok(
-        Command::new(&python)
-            .arg(common::repo().join("clients/transformers/vit_mae_peer.py"))
-            .arg(out)
-            .output()
-            .unwrap(),
-        "transformers makes the encoder",
-    );
+    make(&python, "vit_mae_peer.py", out);
     let model = out.join("model");
     let model_s = model.to_str().unwrap();
     let frames: Vec<String> = (0..2)
@@ -154,4 +152,153 @@ fn a_transformers_vit_mae_loads_and_matches_its_features() {
         said.contains("model.safetensors") && said.contains("encoder.layer.3."),
         "{said}"
     );
+}
+
+#[test]
+fn the_paper_preset_trains_resumes_and_acts_from_the_encoders_folders() {
+    let python = common::python312_venv("transformers-venv", PEER);
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    make(&python, "vit_mae_peer.py", &dir.join("mae"));
+    make(&python, "clip_text_peer.py", &dir.join("clip"));
+    let recipe = dir.join("recipe.toml");
+    std::fs::write(
+        &recipe,
+        "seed = 3\ntasks = [\"open_drawer\", \"turn_on_led\"]\nexpert_per_task = 1\n\
+         noisy_per_task = 1\nnoise_levels = [0.5]\nplay_chains = 0\n[sim]\n\
+         static_camera = [48, 48]\ngripper_camera = [32, 32]\n",
+    )
+    .unwrap();
+    let p = |name: &str| dir.join(name).display().to_string();
+    let data = p("data");
+    ok(
+        reinbot(&["collect", "--recipe", &p("recipe.toml"), "--out", &data]),
+        "collect",
+    );
+    ok(reinbot(&["reward", &data]), "reward");
+    let (mae, clip, run) = (p("mae/model"), p("clip/model"), p("run"));
+    let base = [
+        "train",
+        "--preset",
+        "paper",
+        "--dataset",
+        &data,
+        "--out",
+        &run,
+    ];
+    let with = |extra: &[&str]| {
+        let mut args = base.to_vec();
+        args.extend_from_slice(extra);
+        reinbot(&args)
+    };
+
+    // Without weights: refused before anything is written, saying where to get them.
+    let o = with(&[]);
+    assert!(!o.status.success());
+    let said = text(&o);
+    assert!(
+        said.contains("--vision-weights")
+            && said.contains("huggingface-cli download facebook/vit-mae-base")
+            && said.contains("--random-encoders"),
+        "{said}"
+    );
+    let o = with(&["--vision-weights", &mae]);
+    assert!(!o.status.success());
+    let said = text(&o);
+    assert!(
+        said.contains("--text-weights")
+            && said.contains("huggingface-cli download openai/clip-vit-base-patch32"),
+        "{said}"
+    );
+    assert!(!dir.join("run").exists(), "a refused run wrote its folder");
+
+    // With them, the sizes follow the weights, and say so.
+    let o = ok(
+        with(&[
+            "--vision-weights",
+            &mae,
+            "--text-weights",
+            &clip,
+            "--dry-run",
+        ]),
+        "dry run",
+    );
+    let printed = String::from_utf8_lossy(&o.stdout).to_string();
+    let cfg: toml::Value = toml::from_str(&printed).unwrap();
+    let model = &cfg["model"];
+    assert_eq!(model["vision"]["width"].as_integer(), Some(48));
+    assert_eq!(model["vision"]["layers"].as_integer(), Some(3));
+    assert_eq!(model["text"]["feature_dim"].as_integer(), Some(24));
+    for cam in model["cameras"].as_array().unwrap() {
+        assert_eq!(cam["size"], toml::Value::try_from([48, 48]).unwrap());
+    }
+    assert!(
+        text(&o).contains("vision.width = 48 (was 768)"),
+        "{}",
+        text(&o)
+    );
+    let o = ok(with(&["--random-encoders", "--dry-run"]), "random encoders");
+    let random: toml::Value = toml::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    assert_eq!(random["random_encoders"].as_bool(), Some(true));
+
+    // The printed config trains (the weights are its fields), checkpoints, resumes, acts.
+    // Two validation windows keep the paper-size forward passes few.
+    let config = dir.join("run.toml");
+    let short = printed.replace("val_windows = 256", "val_windows = 2");
+    std::fs::write(&config, short).unwrap();
+    let config_s = config.to_str().unwrap();
+    let steps = |n: &'static str| {
+        let args = [
+            "--steps",
+            n,
+            "--batch",
+            "2",
+            "--checkpoint-every",
+            "2",
+            "--json",
+        ];
+        let mut all = vec!["train", "--config", config_s];
+        all.extend(args);
+        all
+    };
+    ok(reinbot(&steps("2")), "train");
+    assert!(
+        dir.join("run/checkpoints/step-00000002/model.safetensors")
+            .exists()
+    );
+    let mut resume = steps("3");
+    resume.push("--resume");
+    let o = ok(reinbot(&resume), "resume");
+    assert!(text(&o).contains("resuming"), "{}", text(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["steps"], 3);
+    assert_eq!(
+        s["losses"].as_array().unwrap().len(),
+        1,
+        "resumed at step 2"
+    );
+    let o = ok(
+        reinbot(&[
+            "eval",
+            "--checkpoint",
+            &run,
+            "--chains",
+            "1",
+            "--envs",
+            "1",
+            "--chain-len",
+            "1",
+            "--ep-len",
+            "8",
+            "--gifs",
+            "0",
+            "--tasks",
+            "open_drawer",
+            "--json",
+        ]),
+        "eval",
+    );
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["per_task"]["open_drawer"][0], 1, "one attempt: {r}");
+    assert!(r["results"][0]["env_steps"].as_u64() >= Some(8), "{r}");
 }

@@ -177,6 +177,14 @@ impl ClipText {
         })
     }
 
+    /// The width of [`TextFeatures::embedding`]: the projection's, else the hidden size.
+    pub fn feature_dim(&self) -> usize {
+        match &self.projection {
+            Some(p) => p.weight.dims()[1],
+            None => self.config.hidden_size,
+        }
+    }
+
     /// One sentence: its tokens, the last hidden state and the pooled (projected) feature.
     pub fn encode(&self, text: &str) -> Result<TextFeatures, ModelError> {
         let ids = self.tokenizer.encode(text)?;

@@ -4,11 +4,10 @@
 use burn::nn::{Embedding, LayerNorm, Linear};
 use burn::prelude::*;
 use burn::tensor::activation::gelu;
-use safetensors::SafeTensors;
 
 use crate::ModelError;
 use crate::attention::{Attention, AttentionConfig};
-use crate::hf_weights::HfWeights;
+use crate::hf_weights::{HfWeights, parse};
 
 /// The fields of HF `config.json` that matter here.
 #[derive(Debug, Clone, serde::Deserialize)]
@@ -59,10 +58,7 @@ impl Bert {
                 ),
             });
         }
-        let file = SafeTensors::deserialize(bytes).map_err(|e| ModelError::File {
-            path: path.into(),
-            message: format!("not a safetensors file: {e}"),
-        })?;
+        let file = parse(bytes, path)?;
         let w = HfWeights {
             file: &file,
             path,
