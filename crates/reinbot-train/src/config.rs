@@ -68,6 +68,10 @@ pub struct DataConfig {
     pub shift_pad: Vec<usize>,
     /// Cache a frozen ViT's features per frame (augmentation is then off for those frames).
     pub feature_cache: bool,
+    /// Read a frozen ViT's features from the dataset's store (`reinbot features`) instead of
+    /// computing and caching them; a store of other weights, cameras or episodes is refused.
+    #[serde(default)]
+    pub feature_store: bool,
     /// Decoded-episode cache (MB); unset, it holds the whole decoded dataset, up to half the
     /// memory available at the start ([`reinbot_data::cache_budget::auto_budget`]). Windows are
     /// drawn at random over the whole dataset, so a budget below its decoded size re-reads and
@@ -156,6 +160,7 @@ impl TrainConfig {
                 augment: true,
                 shift_pad: pads,
                 feature_cache: model.vision.frozen,
+                feature_store: false,
                 cache_mb: None,
                 rtg_scale: RtgScale::default(),
                 sources: Vec::new(),

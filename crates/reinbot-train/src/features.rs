@@ -1,6 +1,7 @@
 //! Where a batch's expensive inputs come from: a frozen ViT's features per (camera, episode,
-//! frame), computed once and cached, and a pretrained text encoder's features per distinct
-//! instruction. Training steps and validation draw their batches through the same source.
+//! frame), computed once and cached or read from the dataset's feature store, and a pretrained
+//! text encoder's features per distinct instruction. Training steps and validation draw their
+//! batches through the same source.
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -11,6 +12,7 @@ use reinbot_model::{ReinboT, TrainBatch};
 use crate::TrainError;
 use crate::config::TrainConfig;
 use crate::data::{FrameFeatures, FrameId, TrainData};
+use crate::feature_store::{FeatureStore, episode_frames, store_key};
 
 /// Cached frame features, keyed by (camera, episode, frame).
 type FrameCache = Mutex<HashMap<(usize, usize, usize), Vec<f32>>>;
@@ -18,6 +20,8 @@ type FrameCache = Mutex<HashMap<(usize, usize, usize), Vec<f32>>>;
 pub(crate) struct FeatureSource {
     /// `Some` when the ViT is frozen and its features are cached.
     frames: Option<FrameCache>,
+    /// `Some` when they are read from the dataset's store instead.
+    store: Option<FeatureStore>,
     /// Pretrained text features per instruction (the empty one included).
     text: Option<HashMap<String, Vec<f32>>>,
 }
@@ -28,8 +32,29 @@ impl FeatureSource {
         model: &reinbot_model::ModelConfig,
         data: &TrainData,
     ) -> Result<Self, TrainError> {
-        let frames =
-            (model.vision.frozen && cfg.data.feature_cache).then(|| Mutex::new(HashMap::new()));
+        let store = if cfg.data.feature_store {
+            if !model.vision.frozen {
+                return Err(TrainError::Config {
+                    path: "data.feature_store".into(),
+                    message: "stored features are a frozen ViT's: the model's ViT trains".into(),
+                });
+            }
+            let key = store_key(cfg, data)?;
+            let store = FeatureStore::open(&cfg.data.dataset, &key, &episode_frames(data))?;
+            tracing::info!(
+                "frame features from {} ({:?})",
+                cfg.data
+                    .dataset
+                    .join(crate::feature_store::STORE_DIR)
+                    .display(),
+                store.meta.dtype
+            );
+            Some(store)
+        } else {
+            None
+        };
+        let frames = (store.is_none() && model.vision.frozen && cfg.data.feature_cache)
+            .then(|| Mutex::new(HashMap::new()));
         let text = if model.text.encoder.takes_features() {
             let mut instructions: Vec<String> = data.loader.dataset().tasks().to_vec();
             instructions.push(String::new());
@@ -40,7 +65,11 @@ impl FeatureSource {
         } else {
             None
         };
-        Ok(Self { frames, text })
+        Ok(Self {
+            frames,
+            store,
+            text,
+        })
     }
 
     /// Whether batches take the ViT's features from the cache (then `batch` needs the network).
@@ -63,12 +92,15 @@ impl FeatureSource {
         lift: impl Fn(Tensor<3>) -> Tensor<3>,
     ) -> Result<TrainBatch, TrainError> {
         let cached = |c: usize, ids: &[FrameId]| -> Result<Tensor<3>, TrainError> {
+            if let Some(store) = &self.store {
+                return Ok(stored(store, c, ids, device));
+            }
             let (Some(cache), Some(net)) = (&self.frames, vit) else {
                 return Err(TrainError::Data("no frame-feature cache".into()));
             };
             features_for(net, data, cache, c, ids, feature_device).map(&lift)
         };
-        let features: Option<FrameFeatures<'_>> = if self.frames.is_some() {
+        let features: Option<FrameFeatures<'_>> = if self.frames.is_some() || self.store.is_some() {
             Some(&cached)
         } else {
             None
@@ -83,6 +115,20 @@ impl FeatureSource {
         )?;
         Ok(batch)
     }
+}
+
+/// Stored ViT features for the frames `ids` of camera `c` ([n, tokens, width]; zeros for
+/// padded slots).
+fn stored(store: &FeatureStore, c: usize, ids: &[FrameId], device: &Device) -> Tensor<3> {
+    let (tokens, width) = (store.meta.tokens, store.meta.width);
+    let mut out = Vec::with_capacity(ids.len() * tokens * width);
+    for id in ids {
+        match id {
+            Some((e, f)) => store.extend_frame(c, *e, *f, &mut out),
+            None => out.extend(std::iter::repeat_n(0.0, tokens * width)),
+        }
+    }
+    Tensor::from_data(TensorData::new(out, [ids.len(), tokens, width]), device)
 }
 
 /// Cached ViT features for the frames `ids` of camera `c` ([n, 1 + patches, width]; zeros

@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod config;
 pub mod data;
+pub mod feature_store;
 mod features;
 pub mod optim;
 mod overrides;

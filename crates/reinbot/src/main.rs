@@ -49,6 +49,9 @@ enum Command {
     Viz(viz_cmd::VizArgs),
     /// Train a policy (ReinboT, GR-1 or RWR): pre-training, fine-tuning, resume.
     Train(train_cmd::TrainArgs),
+    /// Compute a frozen ViT's features of every frame once, into DATASET/features, for
+    /// `train --feature-store` (memory-mapped, keyed by the encoder's weights).
+    Features(train_cmd::FeaturesArgs),
     /// Redraw a run's loss curves (RUN/loss.png) from its metrics.
     Plot(train_cmd::PlotArgs),
     /// The whole pipeline on the built-in simulator: collect mixed-quality data, reward it,
@@ -78,6 +81,7 @@ fn main() -> anyhow::Result<()> {
         Command::Import(cmd) => data_cmd::run_import(cmd),
         Command::Reward(args) => reward_cmd::run(args),
         Command::Train(args) => train_cmd::run(args),
+        Command::Features(args) => train_cmd::features(args),
         Command::Plot(args) => train_cmd::plot(args),
         Command::Eval(args) => eval_cmd::run(args),
         Command::Demo(args) => {

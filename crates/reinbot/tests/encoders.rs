@@ -261,7 +261,8 @@ fn the_paper_preset_trains_resumes_and_acts_from_the_encoders_folders() {
         all.extend(args);
         all
     };
-    ok(reinbot(&steps("2")), "train");
+    let o = ok(reinbot(&steps("2")), "train");
+    let on_the_fly: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(
         dir.join("run/checkpoints/step-00000002/model.safetensors")
             .exists()
@@ -301,4 +302,49 @@ fn the_paper_preset_trains_resumes_and_acts_from_the_encoders_folders() {
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["per_task"]["open_drawer"][0], 1, "one attempt: {r}");
     assert!(r["results"][0]["env_steps"].as_u64() >= Some(8), "{r}");
+
+    // Features on disk: written once, read instead of encoding, the same losses; a store of
+    // other weights is refused.
+    let stored_run = p("run-stored");
+    // The training losses, then the validation loss.
+    let losses_of = |s: &serde_json::Value| -> Vec<f64> {
+        let mut v: Vec<f64> = serde_json::from_value(s["losses"].clone()).unwrap();
+        v.push(s["last_val_loss"].as_f64().unwrap());
+        v
+    };
+    let losses_with = |dtype: &str| -> Vec<f64> {
+        ok(
+            reinbot(&["features", &data, "--config", config_s, "--dtype", dtype]),
+            "features",
+        );
+        let mut args = steps("2");
+        args.extend(["--out", &stored_run, "--feature-store"]);
+        let o = ok(reinbot(&args), "train from the store");
+        assert!(text(&o).contains("frame features from"), "{}", text(&o));
+        std::fs::remove_dir_all(&stored_run).unwrap();
+        losses_of(&serde_json::from_slice(&o.stdout).unwrap())
+    };
+    let reference = losses_of(&on_the_fly);
+    // Measured: f32 identical, f16 within 1.5e-7; the two cameras' stored features swapped
+    // move them by 9e-6.
+    for (dtype, tolerance) in [("f32", 1e-6), ("f16", 2e-6)] {
+        let losses = losses_with(dtype);
+        assert_eq!(losses.len(), reference.len());
+        for (a, b) in losses.iter().zip(&reference) {
+            assert!(
+                (a - b).abs() <= tolerance * b.abs(),
+                "{dtype}: {losses:?} {reference:?}"
+            );
+        }
+    }
+    let preprocessor = dir.join("mae/model/preprocessor_config.json");
+    let mut pre: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&preprocessor).unwrap()).unwrap();
+    pre["image_mean"][0] = 0.4.into();
+    std::fs::write(&preprocessor, pre.to_string()).unwrap();
+    let mut args = steps("2");
+    args.extend(["--out", &stored_run, "--feature-store"]);
+    let o = reinbot(&args);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("stale features"), "{}", text(&o));
 }
