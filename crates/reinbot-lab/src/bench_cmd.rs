@@ -117,6 +117,16 @@ pub enum BenchCommand {
     /// dataset's rewards were made with (else the paper's); `--compare-python` times
     /// scikit-image's SSIM and MSE and OpenCV's ORB on the same frames in the same command.
     Reward(crate::reward_bench::RewardBenchArgs),
+    /// Training with a frozen pretrained ViT whose features are encoded every step, cached in
+    /// memory, or read from the on-disk store, per dataset: samples/s (ratio to encoding every
+    /// step) and memory, each run in a process of its own.
+    Features(crate::features_bench::FeaturesBenchArgs),
+    /// One run of `bench features` (its child process).
+    #[command(hide = true)]
+    FeaturesRun {
+        #[arg(long)]
+        config: PathBuf,
+    },
 }
 
 /// The reward config at `path`, else the paper's.
@@ -376,5 +386,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         }
         BenchCommand::Model(args) => crate::bench_model_cmd::run(args),
         BenchCommand::Reward(args) => crate::reward_bench::run(&args),
+        BenchCommand::Features(args) => crate::features_bench::run(&args),
+        BenchCommand::FeaturesRun { config } => crate::features_bench::run_one(&config),
     }
 }

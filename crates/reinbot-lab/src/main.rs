@@ -7,6 +7,7 @@
 
 mod bench_cmd;
 mod bench_model_cmd;
+mod features_bench;
 mod python_peer;
 mod reward_bench;
 mod run_cmd;
