@@ -20,87 +20,69 @@ pub const TEXT_DOWNLOAD: &str =
 /// `text.feature_dim` from `text.weights`; one line per value that changed, to be printed.
 pub fn fit_to_weights(m: &mut ModelConfig) -> Result<Vec<String>, ModelError> {
     let mut changed = Vec::new();
-    let set =
-        |changed: &mut Vec<String>, field: &str, value: &mut usize, to: usize, from: &Path| {
-            if *value != to {
-                changed.push(format!(
-                    "{field} = {to} (was {value}), from {}",
-                    from.display()
-                ));
-                *value = to;
-            }
-        };
     if let Some(dir) = m.vision.weights.clone() {
-        let mae = MaeConfig::read(&dir)?;
-        let v = &mut m.vision;
-        set(
-            &mut changed,
-            "vision.width",
-            &mut v.width,
-            mae.hidden_size,
-            &dir,
-        );
-        set(
-            &mut changed,
-            "vision.layers",
-            &mut v.layers,
-            mae.num_hidden_layers,
-            &dir,
-        );
-        set(
-            &mut changed,
-            "vision.heads",
-            &mut v.heads,
-            mae.num_attention_heads,
-            &dir,
-        );
-        set(
-            &mut changed,
-            "vision.patch",
-            &mut v.patch,
-            mae.patch_size,
-            &dir,
-        );
-        let ratio = mae.intermediate_size / mae.hidden_size.max(1);
-        if ratio * mae.hidden_size != mae.intermediate_size {
-            return Err(ModelError::File {
-                path: dir.join("config.json").display().to_string(),
-                message: format!(
-                    "intermediate_size {} is not a multiple of hidden_size {}",
-                    mae.intermediate_size, mae.hidden_size
-                ),
-            });
-        }
-        set(
-            &mut changed,
-            "vision.mlp_ratio",
-            &mut v.mlp_ratio,
-            ratio,
-            &dir,
-        );
-        let side = mae.image_size;
-        for cam in m.cameras.iter_mut().filter(|c| c.size != [side, side]) {
-            changed.push(format!(
-                "camera {} resized to {side}x{side} (was {}x{}), the input size of {}",
-                cam.key,
-                cam.size[1],
-                cam.size[0],
-                dir.display()
-            ));
-            cam.size = [side, side];
-        }
+        fit_vision(m, &MaeConfig::read(&dir)?, &dir, &mut changed)?;
     }
     if let (TextEncoderKind::Pretrained, Some(dir)) = (m.text.encoder, m.text.weights.clone()) {
-        let clip = ClipText::load(&dir, &Device::flex())?;
-        set(
-            &mut changed,
-            "text.feature_dim",
-            &mut m.text.feature_dim,
-            clip.feature_dim(),
-            &dir,
-        );
+        let dim = ClipText::load(&dir, &Device::flex())?.feature_dim();
+        if m.text.feature_dim != dim {
+            changed.push(format!(
+                "text.feature_dim = {dim} (was {}), from {}",
+                m.text.feature_dim,
+                dir.display()
+            ));
+            m.text.feature_dim = dim;
+        }
     }
     Ok(changed)
+}
+
+/// The ViT's sizes and every camera's size from the MAE config `mae` (read from `dir`); a line
+/// for each value changed into `changed`.
+fn fit_vision(
+    m: &mut ModelConfig,
+    mae: &MaeConfig,
+    dir: &Path,
+    changed: &mut Vec<String>,
+) -> Result<(), ModelError> {
+    let ratio = mae.intermediate_size / mae.hidden_size.max(1);
+    if ratio * mae.hidden_size != mae.intermediate_size {
+        return Err(ModelError::File {
+            path: dir.join("config.json").display().to_string(),
+            message: format!(
+                "intermediate_size {} is not a multiple of hidden_size {}",
+                mae.intermediate_size, mae.hidden_size
+            ),
+        });
+    }
+    let v = &mut m.vision;
+    for (field, value, to) in [
+        ("vision.width", &mut v.width, mae.hidden_size),
+        ("vision.layers", &mut v.layers, mae.num_hidden_layers),
+        ("vision.heads", &mut v.heads, mae.num_attention_heads),
+        ("vision.patch", &mut v.patch, mae.patch_size),
+        ("vision.mlp_ratio", &mut v.mlp_ratio, ratio),
+    ] {
+        if *value != to {
+            changed.push(format!(
+                "{field} = {to} (was {value}), from {}",
+                dir.display()
+            ));
+            *value = to;
+        }
+    }
+    let side = mae.image_size;
+    for cam in m.cameras.iter_mut().filter(|c| c.size != [side, side]) {
+        changed.push(format!(
+            "camera {} resized to {side}x{side} (was {}x{}), the input size of {}",
+            cam.key,
+            cam.size[1],
+            cam.size[0],
+            dir.display()
+        ));
+        cam.size = [side, side];
+    }
+    Ok(())
 }
 
 /// The error for a model that asks for a pretrained encoder but names no weights: where to get
@@ -149,7 +131,7 @@ pub fn load_vision_weights(net: &mut ReinboT, device: &Device) -> Result<(), Mod
     }
     let mae = MaeEncoder::load(dir, device)?;
     let mut fitted = cfg.clone();
-    fit_to_weights(&mut fitted)?;
+    fit_vision(&mut fitted, &mae.config, dir, &mut Vec::new())?;
     if fitted.vision != cfg.vision || fitted.cameras != cfg.cameras {
         return Err(ModelError::Config {
             field: "vision".into(),
