@@ -4,6 +4,7 @@
 //! - [`vocab`]: the closed sets of choices (reward modes and components, chunk execution,
 //!   variants, stages, suites, data sources, camera roles, presets), each defined once.
 //! - [`columns`]: dataset column names.
+//! - [`device`]: where the network runs (`--device cpu | wgpu[:N] | vulkan[:N] | cuda[:N]`).
 //! - [`embodiment`]: a robot's state, action, gripper and camera conventions.
 //! - [`image`]: RGB images, PNG bytes, PNG and GIF files.
 //! - [`plot`]: the figure canvas.
@@ -12,6 +13,7 @@
 
 pub mod cameras;
 pub mod columns;
+pub mod device;
 pub mod embodiment;
 pub mod image;
 pub mod plot;
@@ -20,6 +22,7 @@ pub mod shard;
 pub mod vocab;
 
 pub use cameras::CameraChoice;
+pub use device::{Backend, DeviceSpec, Devices};
 pub use embodiment::{CameraInput, Embodiment, EmbodimentError, Gripper};
 pub use image::Image;
 pub use processor::Processor;

@@ -55,6 +55,13 @@ pub struct ModelArgs {
     /// the best the CPU kernels do on this machine (GFLOP/s).
     #[arg(long)]
     matmul_envs: Option<usize>,
+    /// Devices to time on, each preset on each (cpu, wgpu[:N], vulkan[:N], cuda[:N]); the
+    /// first is the baseline of the `vs first` column.
+    #[arg(long, value_delimiter = ',', default_value = "cpu")]
+    device: Vec<reinbot_core::DeviceSpec>,
+    /// The torch device `--compare-torch` times the twin on (cpu, cuda, cuda:1).
+    #[arg(long, default_value = "cpu")]
+    torch_device: String,
     #[arg(long)]
     json: bool,
 }
@@ -108,6 +115,8 @@ fn run_twin(args: &ModelArgs, preset: Preset, threads: usize) -> Result<TorchBes
                 args.infer_steps.max(1).to_string(),
                 "--threads".into(),
                 threads.to_string(),
+                "--device".into(),
+                args.torch_device.clone(),
             ],
         )?;
         let row = report
@@ -135,7 +144,8 @@ fn run_twin(args: &ModelArgs, preset: Preset, threads: usize) -> Result<TorchBes
 
 fn print_header(compare: bool) {
     print!(
-        "{:<6} {:>10} {:>6} {:>9} {:>9} {:>7} {:>6} {:>8} {:>9} {:>9}",
+        "{:<9} {:<6} {:>10} {:>6} {:>9} {:>9} {:>7} {:>6} {:>8} {:>9} {:>9} {:>8}",
+        "device",
         "preset",
         "trainable",
         "shards",
@@ -145,7 +155,8 @@ fn print_header(compare: bool) {
         "cores",
         "peak MiB",
         "infer ms",
-        "re-encode"
+        "re-encode",
+        "vs first"
     );
     if compare {
         print!(
@@ -156,9 +167,23 @@ fn print_header(compare: bool) {
     println!();
 }
 
-fn print_row(r: &ModelBench, torch: Option<&TorchBest>) {
+/// One row; `first` is the same preset on the first device (train and act speed ratios).
+fn print_row(
+    device: reinbot_core::DeviceSpec,
+    r: &ModelBench,
+    first: Option<&ModelBench>,
+    torch: Option<&TorchBest>,
+) {
+    let vs_first = first.map_or("-".to_string(), |f| {
+        format!(
+            "{:.2}/{:.2}",
+            f.train_step_ms / r.train_step_ms,
+            f.infer_ms / r.infer_ms
+        )
+    });
     print!(
-        "{:<6} {:>10} {:>6} {:>9.1} {:>9.1} {:>6.2}x {:>6.2} {:>8.0} {:>9.2} {:>9.2}",
+        "{:<9} {:<6} {:>10} {:>6} {:>9.1} {:>9.1} {:>6.2}x {:>6.2} {:>8.0} {:>9.2} {:>9.2} {:>8}",
+        device.to_string(),
         r.preset,
         r.trainable_params,
         r.shards,
@@ -168,7 +193,8 @@ fn print_row(r: &ModelBench, torch: Option<&TorchBest>) {
         r.train_cores_busy,
         r.peak_rss_mib,
         r.infer_ms,
-        r.infer_reencode_ms
+        r.infer_reencode_ms,
+        vs_first
     );
     if let Some(t) = torch {
         print!(
@@ -182,45 +208,77 @@ fn print_row(r: &ModelBench, torch: Option<&TorchBest>) {
     println!();
 }
 
+/// reinbot's fields at the top level (what bench/torch_twin/compare.py reads), the device,
+/// the ratios to the first device and the twin's beside them.
+fn json_row(
+    device: reinbot_core::DeviceSpec,
+    r: &ModelBench,
+    first: Option<&ModelBench>,
+    torch: Option<&TorchBest>,
+) -> Result<serde_json::Value> {
+    let mut row = serde_json::to_value(r)?;
+    let map = row.as_object_mut().context("a bench row is an object")?;
+    map.insert("device".into(), device.to_string().into());
+    if let Some(f) = first {
+        map.insert(
+            "train_speed_vs_first".into(),
+            (f.train_step_ms / r.train_step_ms).into(),
+        );
+        map.insert(
+            "control_speed_vs_first".into(),
+            (f.infer_ms / r.infer_ms).into(),
+        );
+    }
+    if let Some(t) = torch {
+        map.insert("torch".into(), serde_json::to_value(t)?);
+        map.insert(
+            "train_speed_vs_torch".into(),
+            (t.train_step_ms / r.train_step_ms).into(),
+        );
+        map.insert(
+            "control_speed_vs_torch".into(),
+            (t.infer_ms / r.infer_ms).into(),
+        );
+    }
+    Ok(row)
+}
+
 pub fn run(args: ModelArgs) -> Result<()> {
     let threads = rayon::current_num_threads();
     if !args.json {
         print_header(args.compare_torch);
     }
     let mut rows = Vec::new();
-    for p in &args.presets {
-        let cfg = ModelConfig::for_preset(*p);
-        let r = bench_model(
-            &cfg,
-            args.batch,
-            args.shards,
-            args.micro_batch,
-            args.train_steps.max(1),
-            args.infer_steps.max(1),
-        )?;
-        let torch = if args.compare_torch {
-            Some(run_twin(&args, *p, threads)?)
-        } else {
-            None
-        };
-        if !args.json {
-            print_row(&r, torch.as_ref());
+    let mut on_first: Vec<ModelBench> = Vec::new();
+    for (d, spec) in args.device.iter().enumerate() {
+        let device = reinbot_model::device::open(*spec)?;
+        for (i, p) in args.presets.iter().enumerate() {
+            let cfg = ModelConfig::for_preset(*p);
+            let r = bench_model(
+                &device,
+                &cfg,
+                args.batch,
+                args.shards,
+                args.micro_batch,
+                args.train_steps.max(1),
+                args.infer_steps.max(1),
+            )?;
+            // The twin runs once per preset, beside the first device's row.
+            let torch = if args.compare_torch && d == 0 {
+                Some(run_twin(&args, *p, threads)?)
+            } else {
+                None
+            };
+            let first = (d > 0).then(|| &on_first[i]);
+            if !args.json {
+                print_row(*spec, &r, first, torch.as_ref());
+            }
+            let row = json_row(*spec, &r, first, torch.as_ref())?;
+            rows.push(row);
+            if d == 0 {
+                on_first.push(r);
+            }
         }
-        // reinbot's fields at the top level (what bench/torch_twin/compare.py reads), the
-        // twin's beside them.
-        let mut row = serde_json::to_value(&r)?;
-        if let (Some(t), Some(map)) = (&torch, row.as_object_mut()) {
-            map.insert("torch".into(), serde_json::to_value(t)?);
-            map.insert(
-                "train_speed_vs_torch".into(),
-                (t.train_step_ms / r.train_step_ms).into(),
-            );
-            map.insert(
-                "control_speed_vs_torch".into(),
-                (t.infer_ms / r.infer_ms).into(),
-            );
-        }
-        rows.push(row);
     }
     let matmuls: Vec<(Preset, Vec<MatmulRate>)> = match args.matmul_envs {
         Some(envs) => args
@@ -262,7 +320,7 @@ pub fn run(args: ModelArgs) -> Result<()> {
         println!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
-                "backend": "flex (CPU)",
+                "devices": args.device.iter().map(ToString::to_string).collect::<Vec<_>>(),
                 "threads": threads,
                 "results": rows,
                 "matmuls": matmuls,
@@ -271,6 +329,11 @@ pub fn run(args: ModelArgs) -> Result<()> {
     } else if args.compare_torch {
         println!(
             "vs torch: PyTorch's time over reinbot's (above 1: reinbot faster), against the faster of the twin's two attention paths; {threads} threads each"
+        );
+    }
+    if !args.json && args.device.len() > 1 {
+        println!(
+            "vs first: the first device's train-step and act times over this row's (above 1: this device faster)"
         );
     }
     Ok(())

@@ -91,7 +91,7 @@ pub fn run(args: &FeaturesBenchArgs) -> Result<()> {
     for (d, dataset) in args.datasets.iter().enumerate() {
         let cfg = config(args, dataset, &args.scratch.join(format!("run-{d}")))?;
         let started = std::time::Instant::now();
-        let meta = write_store(&cfg, args.dtype, &|_, _| {})?;
+        let meta = write_store(&cfg, args.dtype, reinbot_core::DeviceSpec::CPU, &|_, _| {})?;
         let store_write_s = started.elapsed().as_secs_f64();
         let frames: usize = meta.frames.iter().sum();
         let store_mb = (frames * meta.cameras.len() * meta.tokens * meta.width) as f64

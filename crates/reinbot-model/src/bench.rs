@@ -1,4 +1,4 @@
-//! Timing of one training step and of batch-1 inference, per preset, on the CPU backend.
+//! Timing of one training step and of batch-1 inference, per preset, on one device.
 //!
 //! Inference is timed two ways in the same run: the way reinbot acts (encode only the newest
 //! frame of each camera, reuse the window's cached frame tokens) and the baseline that
@@ -74,9 +74,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Times `train_steps` AdamW steps at `batch` on one shard and on `shards` (each in pieces of
-/// at most `micro_batch` windows), and `infer_steps`
-/// batch-1 control steps (after one warm-up each); medians in milliseconds.
+/// at most `micro_batch` windows; one shard on a GPU), and `infer_steps` batch-1 control steps
+/// (after one warm-up each) on `device`; medians in milliseconds, each step waited for.
 pub fn bench_model(
+    device: &Device,
     cfg: &ModelConfig,
     batch: usize,
     shards: usize,
@@ -84,7 +85,8 @@ pub fn bench_model(
     train_steps: usize,
     infer_steps: usize,
 ) -> Result<ModelBench, ModelError> {
-    let device = Device::flex().autodiff();
+    let plain = device.clone();
+    let device = plain.clone().autodiff();
     device.seed(0);
     let mut net = cfg.init(&device)?;
     let summary = net.summary();
@@ -109,13 +111,15 @@ pub fn bench_model(
             let step = loss_and_gradients(
                 net,
                 &data,
-                StepPlan {
+                &StepPlan {
                     shards,
                     micro_batch,
+                    devices: Vec::new(),
                 },
                 i as u64,
             )?;
             *net = opt.step(1e-4, net.clone(), step.grads);
+            sync(&plain)?;
             let elapsed = start.elapsed().as_secs_f64();
             if i > 0 {
                 times.push(elapsed * 1e3);
@@ -126,13 +130,16 @@ pub fn bench_model(
         Ok((median(times), cpu / wall))
     };
     let (train_step_ms_one_shard, _) = timed(1, &mut net)?;
-    let shards = usable_shards(&net, shards);
+    let shards = if crate::device::is_cpu(&plain) {
+        usable_shards(&net, shards)
+    } else {
+        1
+    };
     let (train_step_ms, train_cores_busy) = timed(shards, &mut net)?;
     let peak_rss_mib = peak_rss_mib();
 
     // Inference on the plain backend with one window.
     let net = net.valid();
-    let plain = Device::flex();
     let one = synthetic_batch(cfg, 1, 0, &plain);
     let mut obs = net.observations(&one);
     let t = cfg.backbone.history;
@@ -190,6 +197,14 @@ pub fn bench_model(
         infer_ms,
         infer_reencode_ms,
         infer_speedup: infer_reencode_ms / infer_ms,
+    })
+}
+
+/// Waits for the device's queued work (a GPU runs asynchronously; the CPU backend does not).
+fn sync(device: &Device) -> Result<(), ModelError> {
+    device.sync().map_err(|e| ModelError::Device {
+        device: format!("{device:?}"),
+        message: format!("{e:?}"),
     })
 }
 

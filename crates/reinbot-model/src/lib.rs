@@ -9,7 +9,7 @@
 //! Layers (`attention`, `block`, `rows`, `random`) sit below the parts of the network (`vision`,
 //! `text`, `backbone`, heads), which sit below [`ReinboT`] (`model`), below the loss, the batch
 //! and the data-parallel step (`parallel`). The modules are private: what a user needs is
-//! re-exported here; [`config`], [`checkpoint`], [`encoders`], [`minilm`] and [`bench`](mod@bench) are public as a whole.
+//! re-exported here; [`config`], [`checkpoint`], [`device`], [`encoders`], [`minilm`] and [`bench`](mod@bench) are public as a whole.
 
 mod allocator;
 mod attention;
@@ -22,6 +22,7 @@ pub mod checkpoint;
 mod clip;
 pub mod config;
 mod cvae;
+pub mod device;
 pub mod encoders;
 mod hf_weights;
 mod image_decoder;
@@ -54,7 +55,7 @@ pub use layout::{Slot, TokenLayout};
 pub use loss::{Losses, Targets};
 pub use mae::{MaeConfig, MaeEncoder, Preprocess};
 pub use model::{Act, Observations, ReinboT, TrainOutput};
-pub use parallel::{StepGradients, StepPlan, act_in_shards, loss_and_gradients};
+pub use parallel::{StepGradients, StepPlan, act_in_shards, loss_and_gradients, move_to};
 pub use policy::{NetworkPolicy, Plan};
 pub use presets::{PresetSpec, TrainingDefaults};
 pub use reinbot_core::Preset;
@@ -69,4 +70,6 @@ pub enum ModelError {
     Input(String),
     #[error("{path}: {message}")]
     File { path: String, message: String },
+    #[error("device `{device}`: {message}")]
+    Device { device: String, message: String },
 }

@@ -46,7 +46,7 @@ pub struct NetworkPolicy {
     pub processor: Processor,
     pub execution: ChunkExecution,
     /// Threads a batched forward pass is split over (slots in contiguous parts; one core's
-    /// worth of Burn's kernels each). Default: one per core.
+    /// worth of Burn's kernels each). Default: one per core on the CPU, one on a GPU.
     pub shards: usize,
     device: Device,
     slots: Vec<Option<Slot>>,
@@ -70,10 +70,16 @@ fn image_tensor(
 }
 
 impl NetworkPolicy {
-    /// Loads a model directory or a run directory (its final model).
-    pub fn load(path: &Path, slots: usize, execution: ChunkExecution) -> Result<Self, ModelError> {
+    /// Loads a model directory or a run directory (its final model) onto `device` (a
+    /// checkpoint loads on any device, whichever it was trained on).
+    pub fn load(
+        path: &Path,
+        slots: usize,
+        execution: ChunkExecution,
+        device: reinbot_core::DeviceSpec,
+    ) -> Result<Self, ModelError> {
         let dir = checkpoint::model_dir(path)?;
-        let device = Device::flex();
+        let device = crate::device::open(device)?;
         let net = checkpoint::load(&dir, &device)?;
         let processor = checkpoint::processor(&dir)?;
         Ok(Self::new(net, processor, slots, execution, device))
@@ -90,7 +96,12 @@ impl NetworkPolicy {
             net,
             processor,
             execution,
-            shards: rayon::current_num_threads(),
+            // A GPU runs the whole batch at once; threads only help Burn's CPU kernels.
+            shards: if crate::device::is_cpu(&device) {
+                rayon::current_num_threads()
+            } else {
+                1
+            },
             device,
             slots: (0..slots).map(|_| None).collect(),
             rtg: Vec::new(),

@@ -51,7 +51,7 @@ fn shards_and_micro_batches_sum_to_the_whole_batchs_losses_and_gradients() {
     let net = cfg.init(&device).unwrap();
     // 5 windows: shards of 2 and 3, so a per-shard mean would be wrong; one padded step each.
     let batch = synthetic_batch(&cfg, 5, 1, &device);
-    let whole = loss_and_gradients(&net, &batch, StepPlan::threads(1), 0).unwrap();
+    let whole = loss_and_gradients(&net, &batch, &StepPlan::threads(1), 0).unwrap();
     let (plain, _) = net.loss(&batch).unwrap();
     for ((name, a), (_, b)) in whole.values.iter().zip(plain.values()) {
         assert!(
@@ -62,10 +62,10 @@ fn shards_and_micro_batches_sum_to_the_whole_batchs_losses_and_gradients() {
     let plans = [(2, None), (3, None), (1, Some(2)), (2, Some(1))];
     for (shards, micro_batch) in plans {
         let plan = StepPlan {
-            shards,
             micro_batch,
+            ..StepPlan::threads(shards)
         };
-        let split = loss_and_gradients(&net, &batch, plan, 0).unwrap();
+        let split = loss_and_gradients(&net, &batch, &plan, 0).unwrap();
         assert_eq!(split.values.len(), whole.values.len());
         for ((name, a), (_, b)) in split.values.iter().zip(&whole.values) {
             assert!(

@@ -44,6 +44,8 @@ pub struct ServeConfig {
     pub max_message_bytes: usize,
     /// Clients must send `Authorization: Api-Key <key>` when set.
     pub api_key: Option<String>,
+    /// Where [`Server::bind`] loads the network (`cpu` by default).
+    pub device: reinbot_core::DeviceSpec,
 }
 
 impl Default for ServeConfig {
@@ -52,6 +54,7 @@ impl Default for ServeConfig {
             keys: None,
             max_message_bytes: 16 << 20,
             api_key: None,
+            device: reinbot_core::DeviceSpec::CPU,
         }
     }
 }
@@ -85,6 +88,8 @@ pub fn default_keys(model: &reinbot_model::ModelConfig) -> KeyMap {
 
 struct Shared {
     net: ReinboT,
+    /// The network's device, where each connection's policy builds its inputs.
+    device: Device,
     processor: Processor,
     keys: KeyMap,
     cfg: ServeConfig,
@@ -100,7 +105,7 @@ impl Server {
     /// Loads the policy in `model` (a run or model directory) and binds `addr`.
     pub fn bind(addr: &str, model: &Path, cfg: ServeConfig) -> Result<Self, ServeError> {
         let dir = checkpoint::model_dir(model)?;
-        let device = Device::flex();
+        let device = reinbot_model::device::open(cfg.device)?;
         let net = checkpoint::load(&dir, &device)?;
         let processor = checkpoint::processor(&dir)?;
         Self::with_policy(addr, net, processor, cfg)
@@ -177,6 +182,11 @@ impl Server {
         Ok(Self {
             listener,
             shared: Arc::new(Shared {
+                device: net
+                    .devices()
+                    .into_iter()
+                    .next()
+                    .unwrap_or_else(Device::flex),
                 net,
                 processor,
                 keys,
@@ -277,7 +287,7 @@ fn handle(mut stream: TcpStream, shared: &Shared) -> Result<(), String> {
         shared.processor.clone(),
         1,
         ChunkExecution::First,
-        Device::flex(),
+        shared.device.clone(),
     );
     let mut prompt: Option<String> = None;
     loop {

@@ -117,6 +117,10 @@ pub struct StudyArgs {
     /// Recollect the dataset and retrain everything.
     #[arg(long)]
     pub force: bool,
+    /// Where the rows train and act: `cpu`, `wgpu[:N]`, `vulkan[:N]` or `cuda[:N]` (the GPU backends
+    /// are cargo features; `reinbot devices` lists what this build and machine offer).
+    #[arg(long, default_value = "cpu")]
+    pub device: reinbot_core::Devices,
 }
 
 impl StudyArgs {
@@ -140,6 +144,7 @@ impl StudyArgs {
             scene_state: self.scene_state,
             force: self.force,
             progress: true,
+            device: self.device.clone(),
             gifs: 2,
             command: std::env::args().collect::<Vec<_>>().join(" "),
             rewards: match &self.reward_config {
@@ -238,6 +243,9 @@ pub struct TwoModeArgs {
     /// Recollect the datasets and retrain everything.
     #[arg(long)]
     pub force: bool,
+    /// Where the rows train and act (as `run --device`).
+    #[arg(long, default_value = "cpu")]
+    pub device: reinbot_core::Devices,
 }
 
 impl TwoModeArgs {
@@ -257,6 +265,7 @@ impl TwoModeArgs {
             rewards: RewardConfig::default(),
             force: self.force,
             progress: true,
+            device: self.device.clone(),
             gifs: 1,
             command: std::env::args().collect::<Vec<_>>().join(" "),
             ..StudyConfig::default()

@@ -108,6 +108,9 @@ pub struct StudyConfig {
     /// Progress bars on the terminal.
     #[serde(skip)]
     pub progress: bool,
+    /// Where the rows train and act (`--device`; the recipe's weak policy stays on the CPU).
+    #[serde(skip)]
+    pub device: reinbot_core::Devices,
     /// GIFs of the first chains of each row.
     pub gifs: usize,
     /// The command that ran the study, recorded in `table.md`.
@@ -138,6 +141,7 @@ impl Default for StudyConfig {
             scene_state: false,
             force: false,
             progress: false,
+            device: Default::default(),
             gifs: 2,
             command: String::new(),
         }
@@ -234,9 +238,13 @@ pub fn run_study(
             action_noise: 0.0,
         };
         tracing::info!("{}: evaluating {} chains", row.name, eval.chains);
-        let mut policy =
-            NetworkPolicy::load(&model, eval.envs.min(eval.chains).max(1), cfg.execution)
-                .map_err(reinbot_eval::EvalError::from)?;
+        let mut policy = NetworkPolicy::load(
+            &model,
+            eval.envs.min(eval.chains).max(1),
+            cfg.execution,
+            cfg.device.main(),
+        )
+        .map_err(reinbot_eval::EvalError::from)?;
         let r = evaluate(&mut policy, &row.name, &SimConfig::default(), &eval)?;
         let path = dir.join("results.json");
         std::fs::write(&path, to_json(&r)).map_err(io_error(&path))?;

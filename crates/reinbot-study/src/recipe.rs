@@ -163,6 +163,7 @@ fn train_weak_policy(
             resume: false,
             progress,
             stop_after: None,
+            device: Default::default(),
         },
     )?;
     tracing::info!(
@@ -198,6 +199,7 @@ fn roll_out(
         policy_dir,
         cfg.envs.min(cfg.chains).max(1),
         ChunkExecution::Ensemble,
+        reinbot_core::DeviceSpec::CPU,
     )
     .map_err(reinbot_eval::EvalError::from)?;
     let name = format!("weak {} policy ({} steps)", plan.variant, plan.train_steps);

@@ -57,6 +57,7 @@ fn run_stage(t: &TrainConfig, cfg: &StudyConfig) -> Result<(), StudyError> {
         t,
         &TrainOptions {
             progress: cfg.progress,
+            device: cfg.device.clone(),
             ..Default::default()
         },
     )?;

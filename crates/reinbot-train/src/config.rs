@@ -46,11 +46,13 @@ fn default_shards() -> usize {
 }
 
 impl OptimConfig {
-    /// How each step spreads its batch over threads and micro-batches.
-    pub fn step_plan(&self) -> reinbot_model::StepPlan {
+    /// How each step spreads its batch over threads and micro-batches, and over `devices`
+    /// (autodiff devices, one shard each) where there are several.
+    pub fn step_plan(&self, devices: Vec<burn::tensor::Device>) -> reinbot_model::StepPlan {
         reinbot_model::StepPlan {
             shards: self.shards,
             micro_batch: self.micro_batch,
+            devices,
         }
     }
 }

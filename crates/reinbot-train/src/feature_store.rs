@@ -121,16 +121,18 @@ fn camera_lines(cfg: &TrainConfig, data: &TrainData) -> Vec<String> {
 
 /// Computes every frame's features with `cfg`'s frozen ViT and writes the store into
 /// `dataset/features` (through a temporary folder renamed into place, so a crash leaves the
-/// previous store whole). `progress` is called with (frames done, frames in all).
+/// previous store whole), the ViT running on `device`. `progress` is called with (frames
+/// done, frames in all).
 pub fn write_store(
     cfg: &TrainConfig,
     dtype: FeatureDtype,
+    device: reinbot_core::DeviceSpec,
     progress: &dyn Fn(usize, usize),
 ) -> Result<StoreMeta, TrainError> {
     let model_cfg = cfg.resolved_model()?;
+    let device = reinbot_model::device::open(device)?;
     let data = TrainData::open(cfg, &model_cfg)?;
     let key = store_key(cfg, &data)?;
-    let device = Device::flex();
     let net = crate::run::initial_network(cfg, &device)?;
     let dataset = &cfg.data.dataset;
     let frames = episode_frames(&data);

@@ -38,6 +38,9 @@ pub struct TrainOptions {
     pub progress: bool,
     /// Stop after this many steps of this invocation (tests; a "crash" at a known point).
     pub stop_after: Option<usize>,
+    /// Where the step runs (`cpu` by default); with several devices each batch is split over
+    /// them. Not part of the run's config: a run resumes, and its checkpoints load, anywhere.
+    pub device: reinbot_core::Devices,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -115,26 +118,28 @@ fn loss_map(values: &[(&str, f32)]) -> serde_json::Value {
     )
 }
 
-/// The network a fresh run starts from: seeded initial weights, or `init_from`'s weights
-/// (fine-tuning).
+/// The network a fresh run starts from on `device`: seeded initial weights, or `init_from`'s
+/// weights (fine-tuning). The weights are drawn on the CPU and moved, so a seed gives the same
+/// network on every device.
 pub fn initial_network(cfg: &TrainConfig, device: &Device) -> Result<ReinboT, TrainError> {
     let model_cfg = cfg.resolved_model()?;
-    device.seed(cfg.seed);
-    let mut net = model_cfg.init(device)?;
+    let host = Device::flex().autodiff();
+    host.seed(cfg.seed);
+    let mut net = model_cfg.init(&host)?;
     if let Some(init) = &cfg.init_from {
         let dir = model_dir(init)?;
         checkpoint::load_weights(&mut net, &dir.join(checkpoint::WEIGHTS))?;
         tracing::info!("starting from {}", dir.display());
     } else if let Some(dir) = &model_cfg.vision.weights {
-        reinbot_model::encoders::load_vision_weights(&mut net, device)?;
+        reinbot_model::encoders::load_vision_weights(&mut net, &host)?;
         tracing::info!("frozen ViT from {}", dir.display());
     }
-    Ok(net)
+    Ok(reinbot_model::move_to(net, device))
 }
 
 /// Runs (or resumes) training as `cfg` says.
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<RunSummary, TrainError> {
-    let mut t = Trainer::open(cfg)?;
+    let mut t = Trainer::open(cfg, &opts.device)?;
     let (mut net, mut opt, mut step, resumed) = t.starting_point(opts.resume)?;
     let mut metrics = Metrics::open(
         &t.run.join(METRICS),
@@ -283,7 +288,9 @@ struct Trainer<'a> {
     per_epoch: usize,
     total: usize,
     warmup: usize,
+    /// The autodiff device holding the parameters (the first of `plan.devices`).
     device: Device,
+    plan: reinbot_model::StepPlan,
     processor_json: serde_json::Value,
     val_windows: Vec<usize>,
     /// The newest complete checkpoint (named when the loss diverges).
@@ -291,8 +298,15 @@ struct Trainer<'a> {
 }
 
 impl<'a> Trainer<'a> {
-    fn open(cfg: &'a TrainConfig) -> Result<Self, TrainError> {
+    fn open(cfg: &'a TrainConfig, devices: &reinbot_core::Devices) -> Result<Self, TrainError> {
         let model_cfg = cfg.resolved_model()?;
+        let opened: Vec<Device> = reinbot_model::device::open_all(devices)?
+            .into_iter()
+            .map(Device::autodiff)
+            .collect();
+        if !devices.is_cpu() {
+            tracing::info!("training on {devices}");
+        }
         let run = cfg.out.clone();
         std::fs::create_dir_all(run.join(CHECKPOINTS)).map_err(|e| TrainError::io(&run, e))?;
         write_atomic(&run.join("config.toml"), cfg.to_toml().as_bytes())?;
@@ -324,7 +338,10 @@ impl<'a> Trainer<'a> {
             per_epoch,
             total,
             warmup,
-            device: Device::flex().autodiff(),
+            device: opened[0].clone(),
+            plan: cfg
+                .optim
+                .step_plan(if opened.len() > 1 { opened } else { Vec::new() }),
             processor_json,
             val_windows,
             last_good: None,
@@ -384,7 +401,7 @@ impl<'a> Trainer<'a> {
             Tensor::from_inner,
         )?;
         let StepGradients { values, grads } =
-            loss_and_gradients(&net, &batch, self.cfg.optim.step_plan(), forward_seed)?;
+            loss_and_gradients(&net, &batch, &self.plan, forward_seed)?;
         let loss = values[0].1;
         if !loss.is_finite() {
             return Err(TrainError::Diverged(format!(
@@ -421,7 +438,7 @@ impl<'a> Trainer<'a> {
         if self.val_windows.is_empty() {
             return Ok(None);
         }
-        let plain = Device::flex();
+        let plain = self.device.clone().inner();
         let mut sums: HashMap<&'static str, f64> = HashMap::new();
         let mut batches = 0usize;
         let mut fit = RtgFit::default();

@@ -248,8 +248,13 @@ fn a_scene_state_token_is_trained_normalised_and_read_when_acting() {
     assert!(s.losses.iter().all(|l| l.is_finite()));
 
     let dir = model_dir(&s.run_dir).unwrap();
-    let mut policy =
-        reinbot_model::NetworkPolicy::load(&dir, 2, reinbot_core::ChunkExecution::First).unwrap();
+    let mut policy = reinbot_model::NetworkPolicy::load(
+        &dir,
+        2,
+        reinbot_core::ChunkExecution::First,
+        reinbot_core::DeviceSpec::CPU,
+    )
+    .unwrap();
     // Normalised by the dataset's statistics, not left raw.
     let stats = ds.stats(reinbot_core::columns::ENV_STATE).unwrap();
     assert_eq!(policy.processor.scene_len(), 24);

@@ -43,6 +43,9 @@ pub struct CollectArgs {
     /// Rollouts: steps per subtask before it counts as failed.
     #[arg(long, default_value_t = 240, requires = "policy")]
     ep_len: u32,
+    /// Rollouts: where the policy acts (cpu, wgpu[:N], vulkan[:N], cuda[:N]).
+    #[arg(long, default_value = "cpu", requires = "policy")]
+    device: reinbot_core::DeviceSpec,
     /// Output dataset directory (LeRobot v3.0).
     #[arg(long)]
     out: PathBuf,
@@ -328,6 +331,7 @@ fn run_rollouts(args: &CollectArgs, run: &std::path::Path) -> Result<()> {
         run,
         cfg.envs.min(cfg.chains).max(1),
         ChunkExecution::Ensemble,
+        args.device,
     )
     .with_context(|| format!("loading the policy {}", run.display()))?;
     let started = std::time::Instant::now();

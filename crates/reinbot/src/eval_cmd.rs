@@ -62,6 +62,9 @@ pub struct EvalArgs {
     /// Print results.json to stdout.
     #[arg(long)]
     pub json: bool,
+    /// Where the network acts: cpu, wgpu[:N], vulkan[:N] or cuda[:N] (`reinbot devices`).
+    #[arg(long, default_value = "cpu")]
+    pub device: reinbot_core::DeviceSpec,
 }
 
 /// Evaluates under each seed; the results, one per seed.
@@ -95,6 +98,7 @@ pub fn evaluate_args(
                 ckpt,
                 cfg.envs.min(cfg.chains).max(1),
                 args.execution,
+                args.device,
             )?)
         };
         let sim = SimConfig::default();

@@ -4,6 +4,7 @@
 #![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 
 mod data_cmd;
+mod devices_cmd;
 mod eval_cmd;
 mod inspect_cmd;
 mod model_cmd;
@@ -65,6 +66,9 @@ enum Command {
     /// The network: parameter summary, pretrained text encoder.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
+    /// The devices `--device` can name: each backend this build has, its adapters on this
+    /// machine, and why a backend is absent.
+    Devices(devices_cmd::DevicesArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -90,5 +94,6 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Serve(args) => serve_cmd::run(args),
         Command::Model(cmd) => model_cmd::run(cmd),
+        Command::Devices(args) => devices_cmd::run(args),
     }
 }

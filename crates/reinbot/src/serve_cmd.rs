@@ -33,6 +33,9 @@ pub struct ServeArgs {
     /// Require `Authorization: Api-Key <KEY>` (also from $REINBOT_API_KEY).
     #[arg(long, env = "REINBOT_API_KEY")]
     api_key: Option<String>,
+    /// Where the network acts: cpu, wgpu[:N], vulkan[:N] or cuda[:N] (`reinbot devices`).
+    #[arg(long, default_value = "cpu")]
+    device: reinbot_core::DeviceSpec,
 }
 
 pub fn run(args: ServeArgs) -> Result<()> {
@@ -41,6 +44,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
         max_message_bytes: args.max_message_mb << 20,
         api_key: args.api_key.clone(),
         keys: None,
+        device: args.device,
     };
     let dir = reinbot_train::run::model_dir(&args.checkpoint)?;
     let mut keys = reinbot_serve::default_keys(&reinbot_model::checkpoint::load_config(&dir)?);

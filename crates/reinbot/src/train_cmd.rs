@@ -70,6 +70,10 @@ pub struct TrainArgs {
     /// Continue the run in --out from its latest checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Where the step runs: cpu, wgpu[:N], vulkan[:N] or cuda[:N]; several joined by commas
+    /// (`wgpu:0,wgpu:1`) split each batch over them (`reinbot devices` lists what there is).
+    #[arg(long, default_value = "cpu")]
+    device: reinbot_core::Devices,
     /// Print the resolved config and stop.
     #[arg(long)]
     dry_run: bool,
@@ -154,6 +158,9 @@ pub struct FeaturesArgs {
     /// How the features are stored.
     #[arg(long, value_enum, default_value_t)]
     dtype: FeatureDtype,
+    /// Where the ViT runs: cpu, wgpu[:N], vulkan[:N] or cuda[:N] (`reinbot devices`).
+    #[arg(long, default_value = "cpu")]
+    device: reinbot_core::DeviceSpec,
 }
 
 /// `reinbot features`: every frame through the frozen ViT once, into the dataset's store.
@@ -166,10 +173,15 @@ pub fn features(args: FeaturesArgs) -> Result<()> {
             .expect("template"),
     );
     let started = std::time::Instant::now();
-    let meta = reinbot_train::feature_store::write_store(&cfg, args.dtype, &|done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    })?;
+    let meta = reinbot_train::feature_store::write_store(
+        &cfg,
+        args.dtype,
+        args.device,
+        &|done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    )?;
     bar.finish_and_clear();
     let frames: usize = meta.frames.iter().sum();
     let bytes = frames * meta.cameras.len() * meta.tokens * meta.width * args.dtype.bytes();
@@ -210,6 +222,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             resume: args.resume,
             progress: true,
             stop_after: None,
+            device: args.device.clone(),
         },
     )?;
     if args.json {

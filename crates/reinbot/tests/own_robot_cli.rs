@@ -173,8 +173,13 @@ fn a_robot_with_its_own_conventions_trains_and_acts_in_them() {
     assert!(train.contains("embodiment: as configured"), "{train}");
 
     // The checkpoint carries the embodiment: native observations in, native actions out.
-    let mut policy =
-        reinbot_model::NetworkPolicy::load(&run, 1, reinbot_core::ChunkExecution::First).unwrap();
+    let mut policy = reinbot_model::NetworkPolicy::load(
+        &run,
+        1,
+        reinbot_core::ChunkExecution::First,
+        reinbot_core::DeviceSpec::CPU,
+    )
+    .unwrap();
     assert_eq!(policy.processor.embodiment, e);
     assert_eq!(policy.processor.cameras[0].0, CAMERA);
     policy.reset_slot(0, "pick up the puck");
