@@ -28,9 +28,10 @@ pub use image::Image;
 pub use processor::Processor;
 pub use shard::Shard;
 pub use vocab::{
-    AdvantageSignal, CameraFit, CameraRole, ChunkExecution, FailureMode, GripperKind, PerComponent,
-    Preset, RewardComponent, RewardMode, RewardPreset, RtgConditioning, RtgScale, RwrWeighting,
-    SceneName, Source, Stage, SubgoalSource, SuccessRule, Suite, UnknownName, Variant, VideoCodec,
+    AdvantageEstimate, AdvantageSignal, CameraFit, CameraRole, ChunkExecution, FailureMode,
+    GripperKind, PerComponent, Preset, RewardComponent, RewardMode, RewardPreset, RtgConditioning,
+    RtgScale, RwrWeighting, SceneName, Source, Stage, SubgoalSource, SuccessRule, Suite,
+    UnknownName, ValueComponent, Variant, VideoCodec,
 };
 
 /// Errors from writing images.

@@ -338,6 +338,7 @@ vocabulary! {
         Expert = "expert": "scripted expert with an instruction",
         Noisy = "noisy": "expert under action noise (may fail)",
         Failed = "failed": "a rollout that failed (kept with its success flag)",
+        Detour = "detour": "an expert demo that backs away before some moves and comes back (may fail)",
         Play = "play": "long expert task chains stored without instructions",
         Rollout = "rollout": "a learned policy's run through chains under action noise, successes and failures kept",
         Imported = "imported": "brought in from another format (LeRobot, CALVIN)",
@@ -442,6 +443,53 @@ vocabulary! {
 impl Default for AdvantageSignal {
     fn default() -> Self {
         AdvantageSignal::Return
+    }
+}
+
+vocabulary! {
+    /// Which entry of the RTG vector a return advantage measures (**ours**).
+    "value component", pub enum ValueComponent {
+        Total = "total": "the total return-to-go, which every reward mode has",
+        R1 = "r1": "sub-goal achievement's return-to-go (dense_full only)",
+        R2 = "r2": "task progress's return-to-go (dense_full only)",
+        R3 = "r3": "behaviour smoothness's return-to-go (dense_full only)",
+        R4 = "r4": "task completion's return-to-go (dense_full only)",
+        Sum = "sum": "the sum over the whole RTG vector, total and parts (earlier rounds' choice)",
+    }
+}
+
+impl Default for ValueComponent {
+    fn default() -> Self {
+        ValueComponent::Total
+    }
+}
+
+vocabulary! {
+    /// How a return advantage is estimated from the RTG head's predictions ĝ (**ours**).
+    "advantage estimate", pub enum AdvantageEstimate {
+        ReturnToGo = "return_to_go": "g_t − ĝ_t: the whole future's return against the head's value",
+        OneStep = "one_step": "r_t + ĝ_{t+1} − ĝ_t within the window: what this step's action adds",
+    }
+}
+
+impl Default for AdvantageEstimate {
+    fn default() -> Self {
+        AdvantageEstimate::ReturnToGo
+    }
+}
+
+impl ValueComponent {
+    /// The entry of the RTG vector [total, r1, r2, r3, r4] this component is; `None` for
+    /// [`ValueComponent::Sum`].
+    pub const fn index(self) -> Option<usize> {
+        match self {
+            ValueComponent::Total => Some(0),
+            ValueComponent::R1 => Some(1),
+            ValueComponent::R2 => Some(2),
+            ValueComponent::R3 => Some(3),
+            ValueComponent::R4 => Some(4),
+            ValueComponent::Sum => None,
+        }
     }
 }
 

@@ -14,8 +14,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use reinbot_core::{FailureMode, Preset, SceneName, Shard, Variant};
 use reinbot_sim::{
-    ACTION_DIM, ChainSampler, Env, ExpertEpisode, ExpertStyle, Observation, SimConfig, Task,
-    prepare, run_expert, run_failure,
+    ACTION_DIM, ChainSampler, Detours, Env, ExpertEpisode, ExpertStyle, Observation, SimConfig,
+    Task, prepare, run_detours, run_expert, run_failure,
 };
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +64,13 @@ pub struct Recipe {
     pub failed_per_task: usize,
     #[serde(default = "default_failure_modes")]
     pub failure_modes: Vec<FailureMode>,
+    /// Expert demos with detours per task (source `detour`): before some moves the arm backs
+    /// away and comes back, so good and bad actions are taken from the same states.
+    #[serde(default)]
+    pub detour_per_task: usize,
+    /// How often and how far those demos back away.
+    #[serde(default = "default_detours")]
+    pub detours: Detours,
     /// Expert chains (5 of the recipe's tasks each, CALVIN's protocol) whose subtasks are
     /// stored as annotated expert demos, each starting where the previous one ended: the starts
     /// a policy meets from the second task of an evaluation chain on. Their own chain seed, so
@@ -178,6 +185,12 @@ fn default_noise_levels() -> Vec<f32> {
 fn default_failure_modes() -> Vec<FailureMode> {
     FailureMode::ALL.to_vec()
 }
+fn default_detours() -> Detours {
+    Detours {
+        probability: 0.5,
+        length: 0.06,
+    }
+}
 fn default_play_len() -> usize {
     120
 }
@@ -197,6 +210,8 @@ pub enum BuiltInRecipe {
     Articulated,
     /// Succeed or fail from the same start.
     TwoMode,
+    /// Clean demos and demos that back away before some moves and come back.
+    Detours,
     /// The paper's CALVIN setting at 2-core size.
     Calvin,
     /// About 50 annotated demos per task.
@@ -204,11 +219,12 @@ pub enum BuiltInRecipe {
 }
 
 impl BuiltInRecipe {
-    pub const ALL: [BuiltInRecipe; 6] = [
+    pub const ALL: [BuiltInRecipe; 7] = [
         BuiltInRecipe::Tiny,
         BuiltInRecipe::Demo,
         BuiltInRecipe::Articulated,
         BuiltInRecipe::TwoMode,
+        BuiltInRecipe::Detours,
         BuiltInRecipe::Calvin,
         BuiltInRecipe::Paper,
     ];
@@ -219,6 +235,7 @@ impl BuiltInRecipe {
             BuiltInRecipe::Demo => "demo",
             BuiltInRecipe::Articulated => "articulated",
             BuiltInRecipe::TwoMode => "two_mode",
+            BuiltInRecipe::Detours => "detours",
             BuiltInRecipe::Calvin => "calvin",
             BuiltInRecipe::Paper => "paper",
         }
@@ -231,6 +248,7 @@ impl BuiltInRecipe {
             BuiltInRecipe::Demo => include_str!("../../../recipes/demo.toml"),
             BuiltInRecipe::Articulated => include_str!("../../../recipes/articulated.toml"),
             BuiltInRecipe::TwoMode => include_str!("../../../recipes/two_mode.toml"),
+            BuiltInRecipe::Detours => include_str!("../../../recipes/detours.toml"),
             BuiltInRecipe::Calvin => include_str!("../../../recipes/calvin.toml"),
             BuiltInRecipe::Paper => include_str!("../../../recipes/paper.toml"),
         }
@@ -355,6 +373,9 @@ impl Recipe {
                 "recipe field `noise_levels`: {n} is not a finite number ≥ 0"
             )));
         }
+        self.detours
+            .validate("detours")
+            .map_err(|e| DataError::Invalid(format!("recipe field {e}")))?;
         if self.play_chains > 0 && self.play_episode_len == 0 {
             return Err(DataError::Invalid(
                 "recipe field `play_episode_len`: must be at least 1".into(),
@@ -372,6 +393,7 @@ impl Recipe {
             self.failed_per_task
                 .checked_mul(self.failure_modes.len())
                 .and_then(|n| n.checked_mul(low)),
+            self.detour_per_task.checked_mul(low),
         ];
         let count = per_task
             .into_iter()
@@ -450,6 +472,14 @@ impl Recipe {
                     }
                 }
             }
+            for t in &tasks {
+                for _ in 0..self.detour_per_task {
+                    jobs.push(Job {
+                        scene,
+                        work: Work::Detour { task: *t },
+                    });
+                }
+            }
         }
         // Chains are numbered across scenes, so that each scene records other chains.
         for (k, &scene) in clean.iter().enumerate() {
@@ -485,6 +515,7 @@ struct Job {
 enum Work {
     Demo { task: Task, noise: f32 },
     Failure { task: Task, mode: FailureMode },
+    Detour { task: Task },
     Chain { chain: u64 },
     Play { chain: u64 },
 }
@@ -674,6 +705,38 @@ fn task_episode(
     rec.episode(steps.start, steps.end, instruction, meta)
 }
 
+/// One scripted single-task run (a failure or a demo with detours) from a prepared start, with
+/// a sampled clean style, recorded as an episode of `source`.
+fn scripted_episode(
+    recipe: &Recipe,
+    env: &mut Env,
+    scene: SceneName,
+    task: Task,
+    source: Source,
+    rng: &mut ChaCha8Rng,
+    run: impl FnOnce(
+        &mut Env,
+        ExpertStyle,
+        u64,
+        &mut Recorder,
+    ) -> Result<ExpertEpisode, reinbot_sim::SimError>,
+) -> Result<Vec<Episode>, DataError> {
+    prepare(env, task, rng.random())?;
+    let style = ExpertStyle::sample(rng, recipe.sloppiness, 0.0);
+    let mut rec = Recorder::new(scene);
+    let out = run(env, style, rng.random(), &mut rec)?;
+    Ok(vec![task_episode(
+        recipe,
+        &rec,
+        0..rec.len(),
+        task,
+        &out,
+        source,
+        0.0,
+        rng,
+    )])
+}
+
 fn run_job(
     recipe: &Recipe,
     env: &mut Env,
@@ -707,23 +770,34 @@ fn run_job(
                 &mut rng,
             )])
         }
-        Work::Failure { task, mode } => {
-            prepare(env, task, rng.random())?;
-            let style = ExpertStyle::sample(&mut rng, recipe.sloppiness, 0.0);
-            let mut rec = Recorder::new(job.scene);
-            let out = run_failure(env, task, mode, style, rng.random(), ep_len, |env, a| {
-                rec.record(env, a)
-            })?;
-            Ok(vec![task_episode(
+        Work::Failure { task, mode } => scripted_episode(
+            recipe,
+            env,
+            job.scene,
+            task,
+            Source::Failed,
+            &mut rng,
+            |env, s, seed, rec| {
+                run_failure(env, task, mode, s, seed, ep_len, |env, a| {
+                    rec.record(env, a)
+                })
+            },
+        ),
+        Work::Detour { task } => {
+            let detours = recipe.detours;
+            scripted_episode(
                 recipe,
-                &rec,
-                0..rec.len(),
+                env,
+                job.scene,
                 task,
-                &out,
-                Source::Failed,
-                0.0,
+                Source::Detour,
                 &mut rng,
-            )])
+                |env, s, seed, rec| {
+                    run_detours(env, task, detours, s, seed, ep_len, |env, a| {
+                        rec.record(env, a)
+                    })
+                },
+            )
         }
         Work::Chain { chain } => {
             let sampler = ChainSampler::with_tasks(

@@ -314,6 +314,49 @@ fn the_two_mode_recipe_holds_clean_successes_and_scripted_failures_under_one_ins
     }
 }
 
+#[test]
+fn the_detours_recipe_holds_clean_and_detoured_demos_under_one_instruction() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recipes/detours.toml");
+    let mut recipe = Recipe::from_toml(&path).unwrap();
+    assert_eq!(recipe, Recipe::built_in(BuiltInRecipe::Detours));
+    recipe.sim.static_camera = [32, 32];
+    recipe.sim.gripper_camera = [16, 16];
+    recipe.expert_per_task = 2;
+    recipe.detour_per_task = 4;
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("detours");
+    collect(&recipe, &out, 0, false, &|_, _| {}).unwrap();
+    let ds = LeRobotDataset::open(&out).unwrap();
+    assert_eq!(ds.num_episodes(), 6);
+    let (mut clean_len, mut detour_len) = (0, 0);
+    for i in 0..6 {
+        let ep = ds.read_episode(i).unwrap();
+        let clean = i < 2;
+        let source = if clean {
+            Source::Expert
+        } else {
+            Source::Detour
+        };
+        assert_eq!(ep.meta.source, source, "episode {i}");
+        assert!(!ep.instruction.is_empty(), "both kinds are annotated");
+        if clean {
+            clean_len += ep.len();
+        } else {
+            detour_len += ep.len();
+        }
+    }
+    // Four detoured demos against two clean ones: per episode, the detours take longer.
+    assert!(detour_len > 2 * clean_len, "{detour_len} vs {clean_len}");
+    let bad = "detour_per_task = 1\ndetours = { probability = 2.0, length = 0.06 }\n";
+    let e = Recipe::from_toml_str(bad, "d.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("d.toml") && e.contains("`detours.probability`"),
+        "{e}"
+    );
+}
+
 /// Expert chains give annotated demos that start where the previous task ended, not at home:
 /// the starts a policy meets from a chain's second task on.
 #[test]

@@ -84,7 +84,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
     match study.runner {
         Runner::Table => run_table(&study, &flags::<TableFlags>(&study, &args.flags).args)?,
         Runner::TwoMode => {
-            let two = flags::<TwoModeFlags>(&study, &args.flags).args;
+            let mut two = flags::<TwoModeFlags>(&study, &args.flags).args;
+            two.recipe = two.recipe.or_else(|| study.recipe.clone());
+            two.ep_len = two.ep_len.or(study.ep_len);
             let rows = select_rows(study.rows.clone(), &two.rows)?;
             let out = two.out.clone().unwrap_or_else(|| study.out.clone());
             run_rows(&study.title, &rows, &two.config(), &two.seeds, &out)?;

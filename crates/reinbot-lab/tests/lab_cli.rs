@@ -25,11 +25,12 @@ fn list_shows_every_built_in_study_with_its_runner_and_rows() {
     let out = String::from_utf8_lossy(&o.stdout);
     for (name, runner, rows) in [
         ("demo", "table", 2),
-        ("table1", "table", 29),
+        ("table1", "table", 31),
         ("table2", "table", 6),
         ("fig3", "sweep", 7),
         ("fig5", "table", 4),
-        ("two_mode", "two_mode", 8),
+        ("two_mode", "two_mode", 10),
+        ("detours", "two_mode", 9),
     ] {
         let line = out
             .lines()

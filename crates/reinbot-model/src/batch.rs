@@ -239,6 +239,7 @@ pub fn synthetic_batch(
             future: cfg.cameras.iter().map(|c| images(c.size)).collect(),
             future_present: valid,
             action_weight: None,
+            advantage: true,
         },
         style_noise: Some(
             normal(vec![batch * t, cfg.cvae.latent]).reshape([batch * t, cfg.cvae.latent]),

@@ -231,6 +231,26 @@ pub struct LossConfig {
     /// (`rtg.predict_outcome`), and is not standardised (it lies in [−1, 1]).
     #[serde(default)]
     pub advantage_signal: reinbot_core::AdvantageSignal,
+    /// Which entry of the RTG vector a `return` advantage measures (`total` by default).
+    #[serde(default)]
+    pub advantage_value: reinbot_core::ValueComponent,
+    /// How a `return` advantage is estimated (`return_to_go` by default).
+    #[serde(default)]
+    pub advantage_estimate: reinbot_core::AdvantageEstimate,
+    /// The most a weight may be before the weights are scaled to mean 1 (AWR's clip; ≥ 1).
+    #[serde(default = "default_advantage_clip")]
+    pub advantage_clip: f64,
+    /// Optimiser steps at the start during which every weight is 1: until the RTG head has
+    /// learnt a value, g − ĝ is mostly the return itself, which favours early steps.
+    #[serde(default)]
+    pub advantage_warmup_steps: usize,
+    /// The future-image loss is weighted too (only the arm and gripper terms otherwise).
+    #[serde(default)]
+    pub advantage_on_image: bool,
+}
+
+fn default_advantage_clip() -> f64 {
+    20.0
 }
 
 fn default_outcome_weight() -> f64 {
@@ -249,6 +269,11 @@ impl Default for LossConfig {
             outcome: default_outcome_weight(),
             advantage_beta: 0.0,
             advantage_signal: Default::default(),
+            advantage_value: Default::default(),
+            advantage_estimate: Default::default(),
+            advantage_clip: default_advantage_clip(),
+            advantage_warmup_steps: 0,
+            advantage_on_image: false,
         }
     }
 }
@@ -471,6 +496,37 @@ impl ModelConfig {
             return bad(
                 "loss.expectile",
                 format!("{} must lie in (0, 1)", self.loss.expectile),
+            );
+        }
+        let loss = &self.loss;
+        if !(loss.advantage_beta.is_finite() && loss.advantage_beta >= 0.0) {
+            return bad(
+                "loss.advantage_beta",
+                format!("{} must be a finite number ≥ 0", loss.advantage_beta),
+            );
+        }
+        if !(loss.advantage_clip.is_finite() && loss.advantage_clip >= 1.0) {
+            return bad(
+                "loss.advantage_clip",
+                format!(
+                    "{} must be a finite number ≥ 1 (the largest weight, e.g. 20)",
+                    loss.advantage_clip
+                ),
+            );
+        }
+        let rtg_dim = self.rtg.as_ref().map_or(0, |r| r.dim);
+        if loss.advantage_beta > 0.0
+            && loss.advantage_signal == reinbot_core::AdvantageSignal::Return
+            && let Some(i) = loss.advantage_value.index()
+            && i >= rtg_dim
+        {
+            return bad(
+                "loss.advantage_value",
+                format!(
+                    "`{}` is entry {i} of the RTG vector, which has {rtg_dim} entries here: \
+                     the parts r1..r4 exist under reward_mode dense_full; use `total`",
+                    loss.advantage_value
+                ),
             );
         }
         Ok(())

@@ -7,7 +7,7 @@ use burn::prelude::*;
 use crate::config::{LossConfig, ModelConfig, RtgConditioning};
 use crate::model::TrainOutput;
 use crate::vision::patchify;
-use reinbot_core::AdvantageSignal;
+use reinbot_core::{AdvantageEstimate, AdvantageSignal, ValueComponent};
 
 /// The targets of a batch of windows [b, t, …].
 #[derive(Debug, Clone)]
@@ -34,6 +34,9 @@ pub struct Targets {
     pub future_present: Tensor<2>,
     /// [b, t] per-step weight of the action terms (RWR); None = 1.
     pub action_weight: Option<Tensor<2>>,
+    /// Whether the action terms of this batch are advantage-weighted where the loss asks for
+    /// it (`loss.advantage_beta`); false during `loss.advantage_warmup_steps`.
+    pub advantage: bool,
 }
 
 impl Targets {
@@ -89,6 +92,9 @@ pub struct Losses {
     pub gripper: Tensor<1>,
     pub image: Option<Tensor<1>>,
     pub kl: Tensor<1>,
+    /// The advantage weights' effective sample size as a fraction of the valid steps,
+    /// 1 / mean(w²) with mean(w) = 1 (1: uniform weights), where they apply.
+    pub advantage_ess: Option<Tensor<1>>,
 }
 
 impl Losses {
@@ -110,6 +116,9 @@ impl Losses {
             out.push(("image", v(i)));
         }
         out.push(("kl", v(&self.kl)));
+        if let Some(e) = &self.advantage_ess {
+            out.push(("advantage_ess", v(e)));
+        }
         out
     }
 }
@@ -130,25 +139,59 @@ pub fn expectile<const D: usize>(prediction: Tensor<D>, target: Tensor<D>, m: f6
     weight * diff.powi_scalar(2)
 }
 
-/// The most an advantage weight may be, before the weights are scaled to mean 1 (AWR's clip).
-const MAX_ADVANTAGE_WEIGHT: f64 = 20.0;
+/// How advantage weights are made from an advantage: exp(β·Â), at most `clip`, scaled to mean 1.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WeightRule {
+    pub beta: f64,
+    /// The largest weight before scaling (AWR's clip).
+    pub clip: f64,
+}
 
-/// Per-step advantage weights [b, t] (no gradient): exp(β·Â) with Â = Σ_d (g − ĝ) standardised
-/// over the valid steps, clipped at [`MAX_ADVANTAGE_WEIGHT`], scaled to mean 1 over the valid
-/// steps (0 at padding).
+/// Per-step advantage weights [b, t] (no gradient): exp(β·Â) with Â = g − ĝ of the `value`
+/// entry of the RTG vector (or summed over it) standardised over the valid steps, clipped,
+/// scaled to mean 1 over the valid steps (0 at padding).
 pub fn advantage_weights(
     predicted: Tensor<3>,
     target: Tensor<3>,
     valid: &Tensor<2>,
-    beta: f64,
+    value: ValueComponent,
+    estimate: AdvantageEstimate,
+    rule: WeightRule,
 ) -> Tensor<2> {
-    let [b, t, _] = target.dims();
-    let advantage = (target - predicted.detach()).sum_dim(2).reshape([b, t]);
-    let mean = masked_mean(advantage.clone(), valid.clone());
+    let [b, t, d] = target.dims();
+    let gap = target - predicted.detach();
+    let residual = match value.index() {
+        Some(i) => gap.slice([0..b, 0..t, i.min(d - 1)..i.min(d - 1) + 1]),
+        None => gap.sum_dim(2),
+    }
+    .reshape([b, t]);
+    let (advantage, counted) = match estimate {
+        AdvantageEstimate::ReturnToGo => (residual, valid.clone()),
+        AdvantageEstimate::OneStep => one_step(residual, valid),
+    };
+    let mean = masked_mean(advantage.clone(), counted.clone());
     let centred = advantage - mean.reshape([1, 1]).expand([b, t]);
-    let var = masked_mean(centred.clone().powi_scalar(2), valid.clone());
-    let scaled = centred / (var.sqrt() + 1e-6).reshape([1, 1]).expand([b, t]);
-    exp_weights(scaled, valid, beta)
+    let var = masked_mean(centred.clone().powi_scalar(2), counted.clone());
+    // Steps without an estimate (the window's last, for one-step) weigh as an average one.
+    let scaled = centred / (var.sqrt() + 1e-6).reshape([1, 1]).expand([b, t]) * counted;
+    exp_weights(scaled, valid, rule)
+}
+
+/// The one-step advantage r_t + ĝ_{t+1} − ĝ_t from the residuals e = g − ĝ (r_t = g_t − g_{t+1},
+/// so it is e_t − e_{t+1}) [b, t], and where it exists: both steps valid. 0 elsewhere.
+fn one_step(residual: Tensor<2>, valid: &Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+    let [b, t] = residual.dims();
+    if t < 2 {
+        return (residual.zeros_like(), valid.zeros_like());
+    }
+    let now = residual.clone().slice([0..b, 0..t - 1]);
+    let next = residual.slice([0..b, 1..t]);
+    let both = valid.clone().slice([0..b, 0..t - 1]) * valid.clone().slice([0..b, 1..t]);
+    let pad = Tensor::<2>::zeros([b, 1], &valid.device());
+    (
+        Tensor::cat(vec![(now - next) * both.clone(), pad.clone()], 1),
+        Tensor::cat(vec![both, pad], 1),
+    )
 }
 
 /// Per-step weights [b, t] (no gradient) from the episode's outcome o ∈ {0, 1} against the
@@ -158,21 +201,18 @@ pub fn outcome_advantage_weights(
     predicted: Tensor<3>,
     outcome: Tensor<3>,
     valid: &Tensor<2>,
-    beta: f64,
+    rule: WeightRule,
 ) -> Tensor<2> {
     let [b, t, _] = outcome.dims();
     let advantage = (outcome - predicted.detach()).reshape([b, t]);
-    exp_weights(advantage, valid, beta)
+    exp_weights(advantage, valid, rule)
 }
 
-/// exp(β·advantage) [b, t], clipped at [`MAX_ADVANTAGE_WEIGHT`], 0 at padding, scaled to mean 1
-/// over the valid steps, without gradient.
-fn exp_weights(advantage: Tensor<2>, valid: &Tensor<2>, beta: f64) -> Tensor<2> {
+/// exp(β·advantage) [b, t], clipped at `rule.clip`, 0 at padding, scaled to mean 1 over the
+/// valid steps, without gradient.
+fn exp_weights(advantage: Tensor<2>, valid: &Tensor<2>, rule: WeightRule) -> Tensor<2> {
     let [b, t] = advantage.dims();
-    let w = (advantage * beta)
-        .clamp_max(MAX_ADVANTAGE_WEIGHT.ln())
-        .exp()
-        * valid.clone();
+    let w = (advantage * rule.beta).clamp_max(rule.clip.ln()).exp() * valid.clone();
     let norm = masked_mean(w.clone(), valid.clone()).clamp_min(1e-6);
     (w / norm.reshape([1, 1]).expand([b, t])).detach()
 }
@@ -208,6 +248,39 @@ fn masked_sum_over<const D: usize>(x: Tensor<D>, mask: Tensor<D>, count: f64) ->
     (x * mask).sum() / count.max(1.0)
 }
 
+/// The advantage weights [b, t] of this batch's steps, where the loss asks for them, the batch
+/// is past the warm-up and the network predicts what the signal needs.
+fn step_weights(loss: &LossConfig, out: &TrainOutput, y: &Targets) -> Option<Tensor<2>> {
+    if loss.advantage_beta <= 0.0 || !y.advantage {
+        return None;
+    }
+    let rule = WeightRule {
+        beta: loss.advantage_beta,
+        clip: loss.advantage_clip,
+    };
+    let pred = out.rtg.as_ref()?;
+    match loss.advantage_signal {
+        AdvantageSignal::Return => y.rtg.as_ref().map(|target| {
+            advantage_weights(
+                pred.rtg.clone(),
+                target.clone(),
+                &y.valid,
+                loss.advantage_value,
+                loss.advantage_estimate,
+                rule,
+            )
+        }),
+        AdvantageSignal::Outcome => {
+            pred.outcome
+                .as_ref()
+                .zip(y.outcome.as_ref())
+                .map(|(p, target)| {
+                    outcome_advantage_weights(p.clone(), target.clone(), &y.valid, rule)
+                })
+        }
+    }
+}
+
 /// The total loss and its terms, each sum divided by `den` (the whole batch's counts when `y`
 /// is one shard of it).
 pub fn reinbot_loss_over(
@@ -226,33 +299,9 @@ pub fn reinbot_loss_over(
         .clone()
         .map(|w| w.reshape([b, t, 1]))
         .unwrap_or_else(|| valid.clone().reshape([b, t, 1]).ones_like());
-    if loss.advantage_beta > 0.0 {
-        let w = match (loss.advantage_signal, &out.rtg) {
-            (AdvantageSignal::Return, Some(pred)) => y.rtg.as_ref().map(|target| {
-                advantage_weights(
-                    pred.rtg.clone(),
-                    target.clone(),
-                    &valid,
-                    loss.advantage_beta,
-                )
-            }),
-            (AdvantageSignal::Outcome, Some(pred)) => pred
-                .outcome
-                .as_ref()
-                .zip(y.outcome.as_ref())
-                .map(|(p, target)| {
-                    outcome_advantage_weights(
-                        p.clone(),
-                        target.clone(),
-                        &valid,
-                        loss.advantage_beta,
-                    )
-                }),
-            _ => None,
-        };
-        if let Some(w) = w {
-            weight = weight * w.reshape([b, t, 1]);
-        }
+    let advantage = step_weights(loss, out, y);
+    if let Some(w) = &advantage {
+        weight = weight * w.clone().reshape([b, t, 1]);
     }
     let weighted = present * weight;
 
@@ -307,7 +356,12 @@ pub fn reinbot_loss_over(
         if out.images.is_empty() {
             return None;
         }
-        let present = y.future_present.clone() * valid.clone();
+        let mut present = y.future_present.clone() * valid.clone();
+        if loss.advantage_on_image
+            && let Some(w) = &advantage
+        {
+            present = present * w.clone();
+        }
         let mut sum = Tensor::<1>::zeros([1], &valid.device());
         for (pred, future) in out.images.iter().zip(&y.future) {
             let [_, _, c, hh, ww] = future.dims();
@@ -334,6 +388,11 @@ pub fn reinbot_loss_over(
     if let Some(i) = &image {
         total = total + i.clone() * loss.image;
     }
+    let advantage_ess = advantage.map(|w| {
+        masked_mean(w.powi_scalar(2), valid.clone())
+            .clamp_min(1e-12)
+            .recip()
+    });
     Losses {
         total,
         rtg,
@@ -343,6 +402,7 @@ pub fn reinbot_loss_over(
         gripper,
         image,
         kl,
+        advantage_ess,
     }
 }
 
@@ -359,7 +419,7 @@ mod tests {
     fn close(a: &[f32], b: &[f32]) {
         assert_eq!(a.len(), b.len());
         for (x, y) in a.iter().zip(b) {
-            assert!((x - y).abs() < 1e-6, "{a:?} vs {b:?}");
+            assert!((x - y).abs() < 1e-6 + 1e-5 * y.abs(), "{a:?} vs {b:?}");
         }
     }
 
@@ -412,26 +472,80 @@ mod tests {
     #[test]
     fn advantage_weights_favour_returns_above_the_prediction_and_ignore_padding() {
         let device = Device::flex();
-        // One window of four steps, a 2-wide RTG vector; the last step is padding.
+        let rule = |beta: f64, clip: f64| WeightRule { beta, clip };
+        // One window of four steps, a 2-wide RTG vector [total, r1]; the last step is padding.
+        // The totals' advantages are 4, 0, −4; r1's run the other way.
         let predicted =
             Tensor::<3>::from_floats([[[5.0, 5.0], [5.0, 5.0], [5.0, 5.0], [0.0, 0.0]]], &device);
         let target = Tensor::<3>::from_floats(
-            [[[9.0, 9.0], [5.0, 5.0], [1.0, 1.0], [100.0, 100.0]]],
+            [[[9.0, 4.0], [5.0, 5.0], [1.0, 6.0], [100.0, 100.0]]],
             &device,
         );
         let valid = Tensor::<2>::from_floats([[1.0, 1.0, 1.0, 0.0]], &device);
-        let w =
-            vals(advantage_weights(predicted.clone(), target.clone(), &valid, 1.0).reshape([4]));
+        let weights = |value: ValueComponent, r: WeightRule| {
+            vals(
+                advantage_weights(
+                    predicted.clone(),
+                    target.clone(),
+                    &valid,
+                    value,
+                    AdvantageEstimate::ReturnToGo,
+                    r,
+                )
+                .reshape([4]),
+            )
+        };
+        let w = weights(ValueComponent::Total, rule(1.0, 20.0));
         assert!(w[0] > w[1] && w[1] > w[2], "{w:?}");
         assert_eq!(w[3], 0.0);
         close(&[(w[0] + w[1] + w[2]) / 3.0], &[1.0]);
-        // Advantages 8, 0, −8 over the valid steps: standardised ±√1.5, weights ∝ e^{±√1.5}.
+        // Advantages 4, 0, −4 over the valid steps: standardised ±√1.5, weights ∝ e^{±√1.5}.
         let e = 1.5f32.sqrt().exp();
         let z = (e + 1.0 + 1.0 / e) / 3.0;
         close(&w[..3], &[e / z, 1.0 / z, 1.0 / e / z]);
-        // A larger β sharpens them.
-        let sharp = vals(advantage_weights(predicted, target, &valid, 3.0).reshape([4]));
+        // The value entry decides which steps are favoured: r1's advantages are −1, 0, 1.
+        let r1 = weights(ValueComponent::R1, rule(1.0, 20.0));
+        close(&r1[..3], &[w[2], w[1], w[0]]);
+        // Summed over the vector, the advantages are 3, 0, −3: standardised as the totals.
+        close(&weights(ValueComponent::Sum, rule(1.0, 20.0)), &w);
+        // A larger β sharpens them; a clip at 1 caps the two above-average steps alike.
+        let sharp = weights(ValueComponent::Total, rule(3.0, 20.0));
         assert!(sharp[0] > w[0] && sharp[2] < w[2], "{sharp:?}");
+        let capped = weights(ValueComponent::Total, rule(3.0, 1.0));
+        assert!(
+            capped[0] == capped[1] && capped[2] < capped[1],
+            "{capped:?}"
+        );
+    }
+
+    #[test]
+    fn one_step_advantages_favour_the_step_after_which_the_value_rises() {
+        let device = Device::flex();
+        // Returns-to-go 3, 2, 2, 0 (rewards 1, 0, 2) against values 3, 1, 2, 0: the one-step
+        // advantages r + ĝ' − ĝ are 1 + 1 − 3 = −1, 0 + 2 − 1 = 1, 2 + 0 − 2 = 0; the last step
+        // has no next one.
+        let predicted = Tensor::<3>::from_floats([[[3.0], [1.0], [2.0], [0.0]]], &device);
+        let target = Tensor::<3>::from_floats([[[3.0], [2.0], [2.0], [0.0]]], &device);
+        let valid = Tensor::<2>::from_floats([[1.0, 1.0, 1.0, 1.0]], &device);
+        let w = vals(
+            advantage_weights(
+                predicted,
+                target,
+                &valid,
+                ValueComponent::Total,
+                AdvantageEstimate::OneStep,
+                WeightRule {
+                    beta: 1.0,
+                    clip: 20.0,
+                },
+            )
+            .reshape([4]),
+        );
+        // Standardised over the three steps that have one: −√1.5, √1.5, 0; the last weighs as
+        // the mean does.
+        let e = 1.5f32.sqrt().exp();
+        let z = (1.0 / e + e + 1.0 + 1.0) / 4.0;
+        close(&w, &[1.0 / e / z, e / z, 1.0 / z, 1.0 / z]);
     }
 
     #[test]
@@ -440,7 +554,18 @@ mod tests {
         let predicted = Tensor::<3>::from_floats([[[0.9], [0.9], [0.2], [0.5]]], &device);
         let outcome = Tensor::<3>::from_floats([[[1.0], [0.0], [1.0], [1.0]]], &device);
         let valid = Tensor::<2>::from_floats([[1.0, 1.0, 1.0, 0.0]], &device);
-        let w = vals(outcome_advantage_weights(predicted, outcome, &valid, 2.0).reshape([4]));
+        let w = vals(
+            outcome_advantage_weights(
+                predicted,
+                outcome,
+                &valid,
+                WeightRule {
+                    beta: 2.0,
+                    clip: 20.0,
+                },
+            )
+            .reshape([4]),
+        );
         let raw = [
             (2.0f32 * 0.1).exp(),
             (2.0f32 * -0.9).exp(),

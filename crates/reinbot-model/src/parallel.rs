@@ -334,6 +334,7 @@ impl TrainBatch {
                 future: y.future.iter().map(|x| pick(x, &r, device)).collect(),
                 future_present: pick(&y.future_present, &r, device),
                 action_weight: y.action_weight.as_ref().map(|x| pick(x, &r, device)),
+                advantage: y.advantage,
             },
             style_noise: self.style_noise.as_ref().map(|x| pick(x, &steps, device)),
         }

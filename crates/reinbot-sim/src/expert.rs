@@ -16,7 +16,9 @@ use crate::state::{BlockPose, SceneState, free_spot};
 use crate::tasks::{Task, drawer_place_point, stack_target, unstack_top};
 use std::f32::consts::FRAC_PI_2;
 
+mod detour;
 mod failure;
+pub use detour::{Detours, run_detours};
 pub use failure::run_failure;
 
 /// The phase a waypoint belongs to.

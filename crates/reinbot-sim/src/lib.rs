@@ -45,7 +45,8 @@ pub use chain::{ChainSampler, sample_chain};
 pub use config::{SimConfig, Variation};
 pub use env::{ACTION_DIM, Env, Observation, ROBOT_OBS_DIM, SCENE_OBS_DIM};
 pub use expert::{
-    Expert, ExpertEpisode, ExpertStyle, Phase, PhaseBoundary, prepare, run_expert, run_failure,
+    Detours, Expert, ExpertEpisode, ExpertStyle, Phase, PhaseBoundary, prepare, run_detours,
+    run_expert, run_failure,
 };
 pub use layout::TableTexture;
 pub use reinbot_core::Image;

@@ -261,3 +261,63 @@ fn a_block_lifted_from_the_cabinet_or_the_drawer_starts_there_and_is_no_table_li
         );
     }
 }
+
+/// A demo with detours backs away before some moves and returns: from the same start and style
+/// it runs longer, still succeeds, and at probability 0 it is the expert's demo, step for step.
+#[test]
+fn detours_lengthen_a_demo_that_still_succeeds_and_at_probability_zero_are_the_expert() {
+    use reinbot_sim::{Detours, run_detours};
+    let record = |detours: Option<Detours>, seed: u64| {
+        let mut env = Env::new(SimConfig::default()).unwrap();
+        prepare(&mut env, Task::OpenDrawer, seed).unwrap();
+        let mut actions = Vec::new();
+        let style = ExpertStyle::clean();
+        let out = match detours {
+            Some(d) => run_detours(&mut env, Task::OpenDrawer, d, style, seed, 400, |_, a| {
+                actions.push(*a)
+            }),
+            None => run_expert(
+                &mut env,
+                Task::OpenDrawer,
+                style,
+                seed,
+                400,
+                false,
+                |_, a| actions.push(*a),
+            ),
+        }
+        .unwrap();
+        (out, actions)
+    };
+    let never = Detours {
+        probability: 0.0,
+        length: 0.06,
+    };
+    let always = Detours {
+        probability: 1.0,
+        length: 0.06,
+    };
+    let mut longer = 0;
+    for seed in 0..8 {
+        let (expert, expert_actions) = record(None, seed);
+        assert_eq!(record(Some(never), seed).1, expert_actions, "seed {seed}");
+        let (detoured, detour_actions) = record(Some(always), seed);
+        assert!(expert.success && detoured.success, "seed {seed}");
+        longer += usize::from(detour_actions.len() > expert_actions.len() + 10);
+        // Detours add no sub-goals: the same phases are recorded.
+        let phases = |o: &reinbot_sim::ExpertEpisode| -> Vec<Phase> {
+            o.boundaries.iter().map(|b| b.phase).collect()
+        };
+        assert_eq!(phases(&detoured), phases(&expert), "seed {seed}");
+    }
+    assert_eq!(longer, 8);
+    let bad = Detours {
+        probability: 1.5,
+        length: 0.06,
+    };
+    let e = bad.validate("detours").unwrap_err();
+    assert!(
+        e.contains("`detours.probability`") && e.contains("[0, 1]"),
+        "{e}"
+    );
+}

@@ -220,10 +220,10 @@ pub struct TwoModeArgs {
     /// Output folder (dataset, runs, tables) [default: the study's].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Data recipe (the built-in `two_mode`: open_drawer, 12 clean demos and 20 that run the
-    /// closing motion, all annotated).
-    #[arg(long, default_value = "two_mode")]
-    pub recipe: RecipeSource,
+    /// Data recipe [default: the study's `recipe`, else the built-in `two_mode`: open_drawer,
+    /// 12 clean demos and 20 that run the closing motion, all annotated].
+    #[arg(long)]
+    pub recipe: Option<RecipeSource>,
     /// Seeds: each collects its own episodes, trains every row and evaluates it.
     #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
     pub seeds: Vec<u64>,
@@ -236,6 +236,10 @@ pub struct TwoModeArgs {
     /// Evaluation episodes per row and seed.
     #[arg(long, default_value_t = 40)]
     pub episodes: usize,
+    /// Steps an evaluation episode may take before it counts as failed [default: the study's
+    /// `ep_len`, else 240].
+    #[arg(long)]
+    pub ep_len: Option<u32>,
     /// Run only the rows whose name contains one of these (case-insensitive; separated as
     /// for the tables' `--rows`).
     #[arg(long)]
@@ -252,12 +256,16 @@ impl TwoModeArgs {
     /// Tiny, proprio + language only (the drawer sits where it always does), single tasks.
     pub fn config(&self) -> StudyConfig {
         StudyConfig {
-            recipe: self.recipe.clone(),
+            recipe: self
+                .recipe
+                .clone()
+                .unwrap_or(reinbot_data::collect::BuiltInRecipe::TwoMode.into()),
             preset: Preset::Tiny,
             pretrain_steps: self.steps,
             finetune_steps: 0,
             batch: self.batch,
             chains: self.episodes,
+            ep_len: self.ep_len.unwrap_or(240),
             chain_len: 1,
             envs: 10,
             cameras: reinbot_core::CameraChoice::NoVision,

@@ -93,6 +93,7 @@ mod tests {
                 "ReinboT (dense, full, success, no hidden)",
                 "ReinboT (dense, full, success, no hidden, no outcome loss)",
                 "ReinboT (dense, full, advantage-weighted)",
+                "ReinboT (dense, full, advantage after warm-up)",
                 "ReinboT (dense, full, outcome-weighted)",
                 "ReinboT (dense, full, outcome-weighted, no hidden, detached)",
                 "ReinboT (dense, full, successful episodes)",

@@ -11,13 +11,14 @@ use serde::Deserialize;
 use crate::{Row, StudyError};
 
 /// The studies shipped in `studies/`, by name.
-const BUILT_IN: [(&str, &str); 6] = [
+const BUILT_IN: [(&str, &str); 7] = [
     ("demo", include_str!("../../../studies/demo.toml")),
     ("table1", include_str!("../../../studies/table1.toml")),
     ("table2", include_str!("../../../studies/table2.toml")),
     ("fig3", include_str!("../../../studies/fig3.toml")),
     ("fig5", include_str!("../../../studies/fig5.toml")),
     ("two_mode", include_str!("../../../studies/two_mode.toml")),
+    ("detours", include_str!("../../../studies/detours.toml")),
 ];
 
 /// How a study's rows are run and reported.
@@ -26,7 +27,8 @@ const BUILT_IN: [(&str, &str); 6] = [
 pub enum Runner {
     /// Every row trained and evaluated on CALVIN-protocol chains; one table (per seed, pooled).
     Table,
-    /// Single tasks on the `two_mode` recipe, several seeds, tiny and proprio + language.
+    /// Single tasks on the study's recipe (`two_mode` unless it names one), several seeds, tiny
+    /// and proprio + language.
     TwoMode,
     /// Fig. 3's sweep: the table's rows, plus average length and the RTG head's fit per point.
     Sweep,
@@ -55,6 +57,12 @@ pub struct Study {
     pub runner: Runner,
     /// Where it writes unless told otherwise.
     pub out: PathBuf,
+    /// The data recipe its runner collects unless told otherwise (the `two_mode` runner's).
+    #[serde(default)]
+    pub recipe: Option<reinbot_data::collect::RecipeSource>,
+    /// Evaluation steps per episode its runner allows unless told otherwise (`two_mode`'s).
+    #[serde(default)]
+    pub ep_len: Option<u32>,
     pub rows: Vec<Row>,
 }
 
@@ -130,7 +138,16 @@ mod tests {
         let demo = Study::load("demo").unwrap();
         let names: Vec<&str> = demo.rows.iter().map(|r| r.name.as_str()).collect();
         assert_eq!(names, ["ReinboT (dense, full)", crate::rows::BASELINE_ROW]);
-        assert_eq!(Study::load("table1").unwrap().rows.len(), 29);
+        assert_eq!(Study::load("table1").unwrap().rows.len(), 31);
+        // A `two_mode` study may name its data and episode length; `two_mode` itself does not.
+        let detours = Study::load("detours").unwrap();
+        assert_eq!(
+            detours.recipe,
+            Some(reinbot_data::collect::BuiltInRecipe::Detours.into())
+        );
+        assert_eq!(detours.ep_len, Some(100));
+        let two_mode = Study::load("two_mode").unwrap();
+        assert_eq!((two_mode.recipe, two_mode.ep_len), (None, None));
     }
 
     #[test]

@@ -92,6 +92,11 @@ pub struct DataConfig {
     /// flag is what the sparse return is made of, so every method could use it).
     #[serde(default)]
     pub successful_only: bool,
+    /// Only the episodes whose total return-to-go at t = 0 (under `reward_mode`) is in this top
+    /// fraction of their task's go in, at least one per task (filtered imitation by return;
+    /// unset: every episode). A task is the simulator's task id, else the instruction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub top_fraction: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -167,6 +172,7 @@ impl TrainConfig {
                 rtg_scale: RtgScale::default(),
                 sources: Vec::new(),
                 successful_only: false,
+                top_fraction: None,
             },
             model,
             optim: OptimConfig {
@@ -416,6 +422,14 @@ impl TrainConfig {
             return Err(e.into());
         }
         m.validate()?;
+        if let Some(k) = self.data.top_fraction
+            && !(k > 0.0 && k <= 1.0)
+        {
+            return Err(TrainError::Config {
+                path: "data.top_fraction".into(),
+                message: format!("{k} must lie in (0, 1], e.g. 0.25 for each task's top quarter"),
+            });
+        }
         Ok(m)
     }
 }

@@ -149,7 +149,7 @@ impl TrainData {
         let processor = processor_from_dataset(&ds, cfg, model)?;
         let n = ds.episodes().len();
         // Fine-tuning keeps the language-annotated episodes only.
-        let keep: Vec<bool> = (0..n)
+        let mut keep: Vec<bool> = (0..n)
             .map(|i| {
                 let stage = cfg.stage == Stage::Pretrain
                     || ds.episodes()[i].tasks.iter().any(|t| !t.trim().is_empty());
@@ -161,6 +161,13 @@ impl TrainData {
             })
             .collect();
         let mut eps: Vec<usize> = (0..n).filter(|&i| keep[i]).collect();
+        if cfg.data.top_fraction.is_some() {
+            eps = crate::filter::top_by_return(&ds, &eps, cfg)?;
+            keep = vec![false; n];
+            for &i in &eps {
+                keep[i] = true;
+            }
+        }
         if eps.is_empty() {
             return Err(TrainError::Data(format!(
                 "{}: no episodes to train on for stage {:?}",
@@ -555,6 +562,7 @@ impl TrainData {
                     future,
                     future_present: f2(cat(&|s| &s.future_present), [b, t]),
                     action_weight,
+                    advantage: true,
                 },
                 style_noise: Some(f2(noise, [b * t, latent])),
             },

@@ -9,6 +9,7 @@ pub mod config;
 pub mod data;
 pub mod feature_store;
 mod features;
+pub mod filter;
 pub mod optim;
 mod overrides;
 pub mod plot;

@@ -6,8 +6,8 @@
 use std::path::PathBuf;
 
 use reinbot_core::{
-    AdvantageSignal, RewardComponent, RewardMode, RtgConditioning, RtgScale, RwrWeighting, Source,
-    Stage, Variant,
+    AdvantageEstimate, AdvantageSignal, RewardComponent, RewardMode, RtgConditioning, RtgScale,
+    RwrWeighting, Source, Stage, ValueComponent, Variant,
 };
 use serde::{Deserialize, Serialize};
 
@@ -56,6 +56,31 @@ pub struct TrainOverrides {
     #[cfg_attr(feature = "clap", arg(long, value_enum, requires = "advantage_beta"))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub advantage_signal: Option<AdvantageSignal>,
+    /// Which entry of the RTG vector the return advantage measures [default: total].
+    #[cfg_attr(feature = "clap", arg(long, value_enum, requires = "advantage_beta"))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub advantage_value: Option<ValueComponent>,
+    /// How the return advantage is estimated: `return_to_go` (g − ĝ) or `one_step`
+    /// (r + ĝ' − ĝ within the window) [default: return_to_go].
+    #[cfg_attr(feature = "clap", arg(long, value_enum, requires = "advantage_beta"))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub advantage_estimate: Option<AdvantageEstimate>,
+    /// The largest advantage weight before the weights are scaled to mean 1 [default: 20].
+    #[cfg_attr(feature = "clap", arg(long, requires = "advantage_beta"))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub advantage_clip: Option<f64>,
+    /// Optimiser steps of plain imitation before the weights start (the head learns a value
+    /// first) [default: 0].
+    #[cfg_attr(
+        feature = "clap",
+        arg(long, value_name = "STEPS", requires = "advantage_beta")
+    )]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub advantage_warmup: Option<usize>,
+    /// Weight the future-image loss by the advantage too.
+    #[cfg_attr(feature = "clap", arg(long, requires = "advantage_beta"))]
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub advantage_on_image: bool,
     /// What the RTG head's targets are divided by [default: raw, the paper's scale].
     #[cfg_attr(feature = "clap", arg(long, value_enum))]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -94,6 +119,11 @@ pub struct TrainOverrides {
     #[cfg_attr(feature = "clap", arg(long))]
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub successful_only: bool,
+    /// Pre-train on the episodes whose return at t = 0 (under --reward-mode) is in this top
+    /// fraction of their task's, e.g. 0.25 (filtered behaviour cloning by return).
+    #[cfg_attr(feature = "clap", arg(long, value_name = "FRACTION"))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub top_fraction: Option<f64>,
     /// Seed of every random choice (init, order, augmentation, noise).
     #[cfg_attr(feature = "clap", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -163,6 +193,11 @@ impl TrainOverrides {
             ("--expectile", self.expectile.is_some()),
             ("--rtg-weight", self.rtg_weight.is_some()),
             ("--advantage-beta", self.advantage_beta.is_some()),
+            ("--advantage-value", self.advantage_value.is_some()),
+            ("--advantage-estimate", self.advantage_estimate.is_some()),
+            ("--advantage-clip", self.advantage_clip.is_some()),
+            ("--advantage-warmup", self.advantage_warmup.is_some()),
+            ("--advantage-on-image", self.advantage_on_image),
             ("--rtg-scale", self.rtg_scale.is_some()),
             ("--rtg-conditioning", self.rtg_conditioning.is_some()),
             ("--value-dropout", self.value_dropout.is_some()),
@@ -190,13 +225,24 @@ impl TrainOverrides {
         {
             return Err(unused(flag, variant, "only the RTG branch reads it"));
         }
-        if self.advantage_signal.is_some() && self.advantage_beta.is_none() {
+        let weighting = [
+            ("--advantage-signal", self.advantage_signal.is_some()),
+            ("--advantage-value", self.advantage_value.is_some()),
+            ("--advantage-estimate", self.advantage_estimate.is_some()),
+            ("--advantage-clip", self.advantage_clip.is_some()),
+            ("--advantage-warmup", self.advantage_warmup.is_some()),
+            ("--advantage-on-image", self.advantage_on_image),
+        ];
+        if self.advantage_beta.is_none()
+            && let Some((flag, _)) = weighting.iter().find(|(_, given)| *given)
+        {
             return Err(TrainError::Config {
-                path: "--advantage-signal".into(),
+                path: (*flag).into(),
                 message: "weights nothing without --advantage-beta; give both".into(),
             });
         }
-        if variant == Variant::Gr1 && self.reward_mode.is_some() {
+        // Filtered imitation by return ranks episodes by a return, which GR-1 does not read.
+        if variant == Variant::Gr1 && self.reward_mode.is_some() && self.top_fraction.is_none() {
             return Err(unused("--reward-mode", variant, "GR-1 reads no return"));
         }
         if variant != Variant::Rwr && self.rwr_weighting.is_some() {
@@ -231,6 +277,12 @@ impl TrainOverrides {
                 .unwrap_or(cfg.model.loss.advantage_signal);
             cfg.model.weight_actions_by_advantage(beta, signal);
         }
+        let loss = &mut cfg.model.loss;
+        set(&mut loss.advantage_value, self.advantage_value);
+        set(&mut loss.advantage_estimate, self.advantage_estimate);
+        set(&mut loss.advantage_clip, self.advantage_clip);
+        set(&mut loss.advantage_warmup_steps, self.advantage_warmup);
+        loss.advantage_on_image |= self.advantage_on_image;
         set(&mut cfg.data.rtg_scale, self.rtg_scale);
         set(&mut cfg.rwr_weighting, self.rwr_weighting);
         let branch_options = self.rtg_conditioning.is_some()
@@ -256,6 +308,9 @@ impl TrainOverrides {
             cfg.data.sources = self.sources.clone();
         }
         cfg.data.successful_only |= self.successful_only;
+        if self.top_fraction.is_some() {
+            cfg.data.top_fraction = self.top_fraction;
+        }
         set(&mut cfg.seed, self.seed);
         if let Some(e) = self.epochs {
             cfg.optim.epochs = e;

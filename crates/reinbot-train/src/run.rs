@@ -123,7 +123,14 @@ fn loss_map(values: &[(&str, f32)]) -> serde_json::Value {
 /// network on every device.
 pub fn initial_network(cfg: &TrainConfig, device: &Device) -> Result<ReinboT, TrainError> {
     let model_cfg = cfg.resolved_model()?;
-    let host = Device::flex().autodiff();
+    // Drawn on the CPU whatever the device, so a seed gives the same weights everywhere; a CPU
+    // network is drawn where it lives (moving it would change its tensors' layout).
+    let on_cpu = reinbot_model::device::is_cpu(device);
+    let host = if on_cpu {
+        device.clone()
+    } else {
+        Device::flex().autodiff()
+    };
     host.seed(cfg.seed);
     let mut net = model_cfg.init(&host)?;
     if let Some(init) = &cfg.init_from {
@@ -134,7 +141,11 @@ pub fn initial_network(cfg: &TrainConfig, device: &Device) -> Result<ReinboT, Tr
         reinbot_model::encoders::load_vision_weights(&mut net, &host)?;
         tracing::info!("frozen ViT from {}", dir.display());
     }
-    Ok(reinbot_model::move_to(net, device))
+    Ok(if on_cpu {
+        net
+    } else {
+        reinbot_model::move_to(net, device)
+    })
 }
 
 /// Runs (or resumes) training as `cfg` says.
@@ -390,7 +401,7 @@ impl<'a> Trainer<'a> {
         let forward_seed: u64 = rand::Rng::random(&mut stream(self.cfg.seed, DROPOUT, step as u64));
         let inner = self.device.clone().inner();
         let frozen_view = self.features.caches_frames().then(|| net.valid());
-        let batch: TrainBatch = self.features.batch(
+        let mut batch: TrainBatch = self.features.batch(
             &self.data,
             frozen_view.as_ref(),
             windows,
@@ -400,6 +411,7 @@ impl<'a> Trainer<'a> {
             &inner,
             Tensor::from_inner,
         )?;
+        batch.targets.advantage = step >= self.cfg.model.loss.advantage_warmup_steps;
         let StepGradients { values, grads } =
             loss_and_gradients(&net, &batch, &self.plan, forward_seed)?;
         let loss = values[0].1;
@@ -443,7 +455,7 @@ impl<'a> Trainer<'a> {
         let mut batches = 0usize;
         let mut fit = RtgFit::default();
         for (i, chunk) in self.val_windows.chunks(self.batch).enumerate() {
-            let batch = self.features.batch(
+            let mut batch = self.features.batch(
                 &self.data,
                 Some(net),
                 chunk,
@@ -453,6 +465,8 @@ impl<'a> Trainer<'a> {
                 &plain,
                 |t| t,
             )?;
+            // Held-out losses are plain means, comparable between weighted and plain runs.
+            batch.targets.advantage = false;
             let (losses, out) = net.loss(&batch)?;
             for (k, v) in losses.values() {
                 *sums.entry(k).or_default() += v as f64;

@@ -326,3 +326,37 @@ fn the_oracle_and_success_filters_keep_exactly_the_episodes_they_name() {
         count(&|m| m.success && m.source == reinbot_core::Source::Expert)
     );
 }
+
+#[test]
+fn the_return_filter_keeps_the_top_fraction_of_each_task_and_refuses_a_bad_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = config(&tmp.path().join("top"), 1);
+    let ds = reinbot_data::lerobot::LeRobotDataset::open(&cfg.data.dataset).unwrap();
+    let mut per_instruction = std::collections::BTreeMap::<String, usize>::new();
+    for i in 0..ds.num_episodes() {
+        *per_instruction
+            .entry(reinbot_train::filter::task_of(&ds, i))
+            .or_default() += 1;
+    }
+    let kept = |cfg: &TrainConfig| {
+        let d = reinbot_train::data::TrainData::open(cfg, &cfg.model).unwrap();
+        d.train_episodes + d.val_episodes
+    };
+    for fraction in [0.25, 0.5, 1.0] {
+        cfg.data.top_fraction = Some(fraction);
+        let want: usize = per_instruction
+            .values()
+            .map(|&n| ((fraction * n as f64).ceil() as usize).clamp(1, n))
+            .sum();
+        assert_eq!(kept(&cfg), want, "fraction {fraction}");
+    }
+    let all = kept(&cfg);
+    cfg.data.top_fraction = Some(0.25);
+    assert!(kept(&cfg) < all, "a quarter keeps fewer than all");
+    cfg.data.top_fraction = Some(1.5);
+    let e = cfg.resolved_model().unwrap_err().to_string();
+    assert!(
+        e.contains("data.top_fraction") && e.contains("(0, 1]"),
+        "{e}"
+    );
+}
