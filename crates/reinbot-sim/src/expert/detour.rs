@@ -16,15 +16,15 @@ use crate::tasks::Task;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Detours {
-    /// Probability that a move (a waypoint at least [`MIN_MOVE`] from the previous one, the
-    /// gripper unchanged) is preceded by a detour.
+    /// Probability that a move (a waypoint at least 2 cm from the previous one, the gripper
+    /// unchanged) is preceded by a detour.
     pub probability: f32,
     /// How far the detour backs away, against the direction of the move (m).
     pub length: f32,
 }
 
 /// Moves shorter than this (m) take no detour: they are fine adjustments.
-pub const MIN_MOVE: f32 = 0.02;
+const MIN_MOVE: f32 = 0.02;
 
 impl Detours {
     /// Refuses a probability outside [0, 1] or a negative or non-finite length, naming the field
