@@ -119,12 +119,11 @@ fn loss_map(values: &[(&str, f32)]) -> serde_json::Value {
 }
 
 /// The network a fresh run starts from on `device`: seeded initial weights, or `init_from`'s
-/// weights (fine-tuning). The weights are drawn on the CPU and moved, so a seed gives the same
-/// network on every device.
+/// weights (fine-tuning), drawn on the CPU whatever the device, so a seed gives the same
+/// network everywhere.
 pub fn initial_network(cfg: &TrainConfig, device: &Device) -> Result<ReinboT, TrainError> {
     let model_cfg = cfg.resolved_model()?;
-    // Drawn on the CPU whatever the device, so a seed gives the same weights everywhere; a CPU
-    // network is drawn where it lives (moving it would change its tensors' layout).
+    // A CPU network is drawn where it lives: moving it would change its tensors' layout.
     let on_cpu = reinbot_model::device::is_cpu(device);
     let host = if on_cpu {
         device.clone()
