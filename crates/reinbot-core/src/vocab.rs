@@ -215,6 +215,7 @@ vocabulary! {
         Ranked = "ranked": "ours: r3 in physical units, completion weighted 1.0, so the return ranks behaviour within a task",
         Reference = "reference": "ours: `ranked`, with r1's targets and r2's count taken from the nearest clean expert demo of the same task",
         Untimed = "untimed": "ours: `ranked` with completion paid on a success's last steps only (weight 10), so the return-to-go ranks behaviour without counting down the time left",
+        Discounted = "discounted": "ours: `untimed`, discounted at γ = 0.97 and not length-normalised, so an action that delays success lowers its own return-to-go (what advantage weighting needs)",
     }
 }
 

@@ -89,7 +89,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
             two.ep_len = two.ep_len.or(study.ep_len);
             let rows = select_rows(study.rows.clone(), &two.rows)?;
             let out = two.out.clone().unwrap_or_else(|| study.out.clone());
-            run_rows(&study.title, &rows, &two.config(), &two.seeds, &out)?;
+            let cfg = two.config(study.rewards)?;
+            run_rows(&study.title, &rows, &cfg, &two.seeds, &out)?;
         }
         Runner::Sweep => {
             let table = flags::<TableFlags>(&study, &args.flags).args;

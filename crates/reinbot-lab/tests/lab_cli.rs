@@ -30,7 +30,7 @@ fn list_shows_every_built_in_study_with_its_runner_and_rows() {
         ("fig3", "sweep", 7),
         ("fig5", "table", 4),
         ("two_mode", "two_mode", 10),
-        ("detours", "two_mode", 9),
+        ("detours", "two_mode", 8),
     ] {
         let line = out
             .lines()

@@ -240,6 +240,11 @@ pub struct LossConfig {
     /// The most a weight may be before the weights are scaled to mean 1 (AWR's clip; ≥ 1).
     #[serde(default = "default_advantage_clip")]
     pub advantage_clip: f64,
+    /// A `return` advantage is divided by this (in the return's units) instead of being
+    /// standardised over the batch: once the head predicts well, the batch's residuals are
+    /// mostly noise, and standardising makes noise weigh as much as a real difference.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub advantage_scale: Option<f64>,
     /// Optimiser steps at the start during which every weight is 1: until the RTG head has
     /// learnt a value, g − ĝ is mostly the return itself, which favours early steps.
     #[serde(default)]
@@ -272,6 +277,7 @@ impl Default for LossConfig {
             advantage_value: Default::default(),
             advantage_estimate: Default::default(),
             advantage_clip: default_advantage_clip(),
+            advantage_scale: None,
             advantage_warmup_steps: 0,
             advantage_on_image: false,
         }
@@ -512,6 +518,14 @@ impl ModelConfig {
                     "{} must be a finite number ≥ 1 (the largest weight, e.g. 20)",
                     loss.advantage_clip
                 ),
+            );
+        }
+        if let Some(scale) = loss.advantage_scale
+            && !(scale.is_finite() && scale > 0.0)
+        {
+            return bad(
+                "loss.advantage_scale",
+                format!("{scale} must be a finite number > 0 (in the return's units)"),
             );
         }
         let rtg_dim = self.rtg.as_ref().map_or(0, |r| r.dim);

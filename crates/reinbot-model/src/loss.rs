@@ -145,11 +145,13 @@ pub struct WeightRule {
     pub beta: f64,
     /// The largest weight before scaling (AWR's clip).
     pub clip: f64,
+    /// What a return advantage is divided by (`None`: standardised over the batch).
+    pub scale: Option<f64>,
 }
 
 /// Per-step advantage weights [b, t] (no gradient): exp(β·Â) with Â = g − ĝ of the `value`
-/// entry of the RTG vector (or summed over it) standardised over the valid steps, clipped,
-/// scaled to mean 1 over the valid steps (0 at padding).
+/// entry of the RTG vector (or summed over it) divided by `rule.scale`, else standardised over
+/// the valid steps, clipped, scaled to mean 1 over the valid steps (0 at padding).
 pub fn advantage_weights(
     predicted: Tensor<3>,
     target: Tensor<3>,
@@ -171,10 +173,15 @@ pub fn advantage_weights(
     };
     let mean = masked_mean(advantage.clone(), counted.clone());
     let centred = advantage - mean.reshape([1, 1]).expand([b, t]);
-    let var = masked_mean(centred.clone().powi_scalar(2), counted.clone());
+    let scaled = match rule.scale {
+        Some(scale) => centred / scale,
+        None => {
+            let var = masked_mean(centred.clone().powi_scalar(2), counted.clone());
+            centred / (var.sqrt() + 1e-6).reshape([1, 1]).expand([b, t])
+        }
+    };
     // Steps without an estimate (the window's last, for one-step) weigh as an average one.
-    let scaled = centred / (var.sqrt() + 1e-6).reshape([1, 1]).expand([b, t]) * counted;
-    exp_weights(scaled, valid, rule)
+    exp_weights(scaled * counted, valid, rule)
 }
 
 /// The one-step advantage r_t + ĝ_{t+1} − ĝ_t from the residuals e = g − ĝ (r_t = g_t − g_{t+1},
@@ -257,6 +264,7 @@ fn step_weights(loss: &LossConfig, out: &TrainOutput, y: &Targets) -> Option<Ten
     let rule = WeightRule {
         beta: loss.advantage_beta,
         clip: loss.advantage_clip,
+        scale: loss.advantage_scale,
     };
     let pred = out.rtg.as_ref()?;
     match loss.advantage_signal {
@@ -472,7 +480,11 @@ mod tests {
     #[test]
     fn advantage_weights_favour_returns_above_the_prediction_and_ignore_padding() {
         let device = Device::flex();
-        let rule = |beta: f64, clip: f64| WeightRule { beta, clip };
+        let rule = |beta: f64, clip: f64| WeightRule {
+            beta,
+            clip,
+            scale: None,
+        };
         // One window of four steps, a 2-wide RTG vector [total, r1]; the last step is padding.
         // The totals' advantages are 4, 0, −4; r1's run the other way.
         let predicted =
@@ -516,6 +528,18 @@ mod tests {
             capped[0] == capped[1] && capped[2] < capped[1],
             "{capped:?}"
         );
+        // A fixed scale keeps the advantages' own size: 4 / 8 = 0.5, where standardising made
+        // them ±1.22; a batch of small residuals keeps small weights.
+        let fixed = WeightRule {
+            scale: Some(8.0),
+            ..rule(1.0, 20.0)
+        };
+        let e = 0.5f32.exp();
+        let z = (e + 1.0 + 1.0 / e) / 3.0;
+        close(
+            &weights(ValueComponent::Total, fixed)[..3],
+            &[e / z, 1.0 / z, 1.0 / e / z],
+        );
     }
 
     #[test]
@@ -537,6 +561,7 @@ mod tests {
                 WeightRule {
                     beta: 1.0,
                     clip: 20.0,
+                    scale: None,
                 },
             )
             .reshape([4]),
@@ -562,6 +587,7 @@ mod tests {
                 WeightRule {
                     beta: 2.0,
                     clip: 20.0,
+                    scale: None,
                 },
             )
             .reshape([4]),

@@ -50,6 +50,11 @@ pub struct RewardConfig {
     /// of episodes of different lengths compare (a slow demo does not earn more by taking
     /// longer). 64 is CALVIN's annotated-episode length; 0 gives the paper's plain sum.
     pub length_normalize: f32,
+    /// **Ours**: the returns-to-go are discounted, g_t = Σ γ^{j−t} r_j (1, the paper's plain
+    /// sum, by default). Below 1 a step that delays what follows it lowers its own return, so
+    /// the return tells a good action from a bad one taken in the same state.
+    #[serde(skip_serializing_if = "is_one")]
+    pub discount: f32,
     /// Units of r3's velocities and accelerations.
     pub smoothness: SmoothnessUnits,
     /// **Ours**: the most r3 costs in one step (in its units; 0: no cap). In physical units a
@@ -77,6 +82,7 @@ impl Default for RewardConfig {
             completion: CompletionMode::EveryStep,
             sparse_steps: 3,
             length_normalize: 64.0,
+            discount: 1.0,
             smoothness: SmoothnessUnits::PerStep,
             smoothness_cap: 0.0,
             subgoals: SubgoalConfig::default(),
@@ -89,6 +95,12 @@ impl Default for RewardConfig {
     }
 }
 
+/// Unchanged configs serialise as they did before `discount` existed, so rewards recorded then
+/// still match.
+fn is_one(v: &f32) -> bool {
+    *v == 1.0
+}
+
 impl RewardConfig {
     /// A reward config from a TOML file (fields of `RewardConfig`; the rest the defaults').
     pub fn from_toml_file(path: &std::path::Path) -> Result<Self, RewardError> {
@@ -97,7 +109,27 @@ impl RewardConfig {
             message,
         };
         let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
-        toml::from_str(&text).map_err(|e| bad(format!("{e} (fields of RewardConfig)")))
+        let cfg: Self =
+            toml::from_str(&text).map_err(|e| bad(format!("{e} (fields of RewardConfig)")))?;
+        cfg.check().map_err(bad)?;
+        Ok(cfg)
+    }
+
+    /// The first field out of range, named with what it takes.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.discount > 0.0 && self.discount <= 1.0) {
+            return Err(format!(
+                "discount = {} must be in (0, 1] (1: the paper's undiscounted sum)",
+                self.discount
+            ));
+        }
+        if !(self.length_normalize.is_finite() && self.length_normalize >= 0.0) {
+            return Err(format!(
+                "length_normalize = {} must be ≥ 0 (0: no normalisation)",
+                self.length_normalize
+            ));
+        }
+        Ok(())
     }
 
     /// `paper`: the defaults. `ranked` (**ours**): a dense return that ranks behaviour within a
@@ -112,6 +144,7 @@ impl RewardConfig {
                 ..Self::ranked()
             },
             reinbot_core::RewardPreset::Untimed => Self::untimed(),
+            reinbot_core::RewardPreset::Discounted => Self::discounted(),
         }
     }
 
@@ -139,6 +172,18 @@ impl RewardConfig {
             ],
             completion: CompletionMode::FinalSteps,
             ..ranked
+        }
+    }
+
+    /// `discounted` (**ours**): `untimed` with γ = 0.97 and no length normalisation. Under the
+    /// paper's weights every reward is paid per step, so a step that starts a detour adds
+    /// return-to-go, and an advantage favours it; discounted, with completion paid at the end,
+    /// the delay costs more than the detour's steps earn (docs/STUDIES.md, demos with detours).
+    pub fn discounted() -> Self {
+        Self {
+            discount: 0.97,
+            length_normalize: 0.0,
+            ..Self::untimed()
         }
     }
 }
@@ -468,6 +513,7 @@ pub fn rtg_for_mode(r: &EpisodeRewards, cfg: &RewardConfig, mode: RewardMode) ->
     let n = r.components.len();
     let k = length_scale(n, cfg);
     let scaled = |v: &[f32]| v.iter().map(|x| x * k).collect::<Vec<f32>>();
+    let return_to_go = |v: &[f32]| discounted_return(v, cfg.discount);
     match mode {
         RewardMode::Sparse => return_to_go(&scaled(&r.sparse))
             .into_iter()
@@ -759,5 +805,63 @@ mod tests {
         };
         let gn = rtg_for_mode(&r, &norm, RewardMode::DenseSingle);
         assert!((gn[0][0] - single[0][0] * 64.0 / 6.0).abs() < 1e-3);
+    }
+
+    /// The reason for `discounted`: under the paper's weights every reward, completion included,
+    /// is paid per step, so at the step where two episodes part, the one that detours and
+    /// succeeds later has the higher return-to-go (length normalisation does not undo that
+    /// after t = 0); discounted, with completion paid at the end, it has the lower one.
+    #[test]
+    fn a_detour_raises_the_papers_return_and_lowers_the_discounted_one() {
+        let episode = |n: usize, completion: CompletionMode| EpisodeRewards {
+            components: (0..n)
+                .map(|t| {
+                    let done = completion == CompletionMode::EveryStep || t + 3 >= n;
+                    [0.5, 0.5, 0.0, done as u8 as f32]
+                })
+                .collect(),
+            subgoals: vec![n - 1],
+            segment: vec![1; n],
+            sparse: vec![0.0; n],
+            subgoal_sparse: vec![0.0; n],
+        };
+        // Both share their first 30 steps; one then goes straight on, the other detours.
+        let (parted, direct, detour) = (30, 60, 90);
+        let at_parting = |cfg: &RewardConfig, n: usize| {
+            rtg_for_mode(&episode(n, cfg.completion), cfg, RewardMode::DenseFull)[parted][0]
+        };
+        let paper = RewardConfig::default();
+        assert!(at_parting(&paper, detour) > at_parting(&paper, direct));
+        let discounted = RewardConfig::discounted();
+        assert!(at_parting(&discounted, detour) < at_parting(&discounted, direct));
+        // g_t = r_t + γ·g_{t+1}, the total and each part.
+        let e = episode(direct, discounted.completion);
+        let g = rtg_for_mode(&e, &discounted, RewardMode::DenseFull);
+        let w = weighted(&e.components, &discounted);
+        for t in 0..direct - 1 {
+            let r: f32 = w[t].iter().sum();
+            assert!(
+                (g[t][0] - (r + 0.97 * g[t + 1][0])).abs() < 1e-3,
+                "step {t}"
+            );
+            assert!((g[t][4] - (w[t][3] + 0.97 * g[t + 1][4])).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn a_reward_config_file_out_of_range_is_refused_naming_the_field() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rewards.toml");
+        for (text, field) in [
+            ("discount = 1.5", "discount"),
+            ("discount = 0.0", "discount"),
+            ("length_normalize = -1.0", "length_normalize"),
+        ] {
+            std::fs::write(&path, text).unwrap();
+            let e = RewardConfig::from_toml_file(&path).unwrap_err().to_string();
+            assert!(e.contains("rewards.toml") && e.contains(field), "{e}");
+        }
+        std::fs::write(&path, "discount = 0.9").unwrap();
+        assert_eq!(RewardConfig::from_toml_file(&path).unwrap().discount, 0.9);
     }
 }

@@ -240,6 +240,12 @@ pub struct TwoModeArgs {
     /// `ep_len`, else 240].
     #[arg(long)]
     pub ep_len: Option<u32>,
+    /// How the data are rewarded [default: the study's `rewards`, else `paper`].
+    #[arg(long, value_enum)]
+    pub rewards: Option<RewardPreset>,
+    /// Reward the data with this config instead (TOML, fields of RewardConfig).
+    #[arg(long, conflicts_with = "rewards")]
+    pub reward_config: Option<PathBuf>,
     /// Run only the rows whose name contains one of these (case-insensitive; separated as
     /// for the tables' `--rows`).
     #[arg(long)]
@@ -253,9 +259,20 @@ pub struct TwoModeArgs {
 }
 
 impl TwoModeArgs {
-    /// Tiny, proprio + language only (the drawer sits where it always does), single tasks.
-    pub fn config(&self) -> StudyConfig {
-        StudyConfig {
+    /// Tiny, proprio + language only (the drawer sits where it always does), single tasks;
+    /// rewarded by `--reward-config`, else `--rewards`, else the study's `rewards`, else
+    /// the paper's config.
+    pub fn config(&self, study_rewards: Option<RewardPreset>) -> Result<StudyConfig> {
+        let rewards = match &self.reward_config {
+            Some(path) => RewardConfig::from_toml_file(path)?,
+            // The paper's reward: value conditioning 1.00 on two_mode, 0.67 under `ranked`.
+            None => RewardConfig::preset(
+                self.rewards
+                    .or(study_rewards)
+                    .unwrap_or(RewardPreset::Paper),
+            ),
+        };
+        Ok(StudyConfig {
             recipe: self
                 .recipe
                 .clone()
@@ -269,15 +286,14 @@ impl TwoModeArgs {
             chain_len: 1,
             envs: 10,
             cameras: reinbot_core::CameraChoice::NoVision,
-            // The paper's reward: value conditioning 1.00 here, 0.67 under `ranked`.
-            rewards: RewardConfig::default(),
+            rewards,
             force: self.force,
             progress: true,
             device: self.device.clone(),
             gifs: 1,
             command: std::env::args().collect::<Vec<_>>().join(" "),
             ..StudyConfig::default()
-        }
+        })
     }
 }
 

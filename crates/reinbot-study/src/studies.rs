@@ -63,6 +63,10 @@ pub struct Study {
     /// Evaluation steps per episode its runner allows unless told otherwise (`two_mode`'s).
     #[serde(default)]
     pub ep_len: Option<u32>,
+    /// The reward preset its runner rewards the data with unless told otherwise (`two_mode`'s;
+    /// the paper's when unset).
+    #[serde(default)]
+    pub rewards: Option<reinbot_core::RewardPreset>,
     pub rows: Vec<Row>,
 }
 
@@ -139,15 +143,22 @@ mod tests {
         let names: Vec<&str> = demo.rows.iter().map(|r| r.name.as_str()).collect();
         assert_eq!(names, ["ReinboT (dense, full)", crate::rows::BASELINE_ROW]);
         assert_eq!(Study::load("table1").unwrap().rows.len(), 31);
-        // A `two_mode` study may name its data and episode length; `two_mode` itself does not.
+        // A `two_mode` study may name its data, episode length and rewards; `two_mode` does not.
         let detours = Study::load("detours").unwrap();
         assert_eq!(
             detours.recipe,
             Some(reinbot_data::collect::BuiltInRecipe::Detours.into())
         );
-        assert_eq!(detours.ep_len, Some(100));
+        assert_eq!(detours.ep_len, Some(80));
+        assert_eq!(
+            detours.rewards,
+            Some(reinbot_core::RewardPreset::Discounted)
+        );
         let two_mode = Study::load("two_mode").unwrap();
-        assert_eq!((two_mode.recipe, two_mode.ep_len), (None, None));
+        assert_eq!(
+            (two_mode.recipe, two_mode.ep_len, two_mode.rewards),
+            (None, None, None)
+        );
     }
 
     #[test]

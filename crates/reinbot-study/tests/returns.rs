@@ -119,6 +119,18 @@ fn the_untimed_dense_return_ranks_behaviour_without_counting_down() {
     assert_ships_preset("reward_untimed.toml", &untimed);
 }
 
+/// `configs/reward_discounted.toml` is the `discounted` preset, which the detours study and
+/// advantage weighting use (its behaviour: the reward crate's detour test).
+#[test]
+fn the_discounted_preset_ships_as_its_config_file() {
+    let discounted = RewardConfig::preset(reinbot_core::RewardPreset::Discounted);
+    assert_eq!(
+        (discounted.discount, discounted.length_normalize),
+        (0.97, 0.0)
+    );
+    assert_ships_preset("reward_discounted.toml", &discounted);
+}
+
 /// Sub-goals from the nearest clean demo of the task (`subgoal_source = "reference"`) cannot be
 /// earned by a failure: under the paper's weights, where an episode's own sub-goals let noisy
 /// demos out-earn the expert (ρ 0.15 / 0.27 / 0.40 on these tasks, seed 0), the same return

@@ -161,8 +161,8 @@ impl TrainData {
             })
             .collect();
         let mut eps: Vec<usize> = (0..n).filter(|&i| keep[i]).collect();
-        if cfg.data.top_fraction.is_some() {
-            eps = crate::filter::top_by_return(&ds, &eps, cfg)?;
+        if let Some(fraction) = cfg.data.top_fraction {
+            eps = crate::filter::top_by_return(&ds, &eps, cfg, fraction)?;
             keep = vec![false; n];
             for &i in &eps {
                 keep[i] = true;

@@ -9,17 +9,15 @@ use crate::TrainError;
 use crate::config::TrainConfig;
 use crate::targets::episode_rtg;
 
-/// The episodes of `candidates` (dataset positions) that `cfg.data.top_fraction` keeps: per
-/// task ([`task_of`]), the ⌈k·n⌉ with the highest total return-to-go at the first frame under
-/// `cfg.reward_mode`. What was kept is logged.
+/// The episodes of `candidates` (dataset positions) that a top `fraction` keeps
+/// (`data.top_fraction`): per task ([`task_of`]), the ⌈k·n⌉ with the highest total
+/// return-to-go at the first frame under `cfg.reward_mode`. What was kept is logged.
 pub fn top_by_return(
     ds: &LeRobotDataset,
     candidates: &[usize],
     cfg: &TrainConfig,
+    fraction: f64,
 ) -> Result<Vec<usize>, TrainError> {
-    let Some(fraction) = cfg.data.top_fraction else {
-        return Ok(candidates.to_vec());
-    };
     let key = cfg.reward_mode.rtg_column();
     let mut scored = Vec::with_capacity(candidates.len());
     for &i in candidates {

@@ -69,6 +69,11 @@ pub struct TrainOverrides {
     #[cfg_attr(feature = "clap", arg(long, requires = "advantage_beta"))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub advantage_clip: Option<f64>,
+    /// Divide the return advantage by this, in the return's units, instead of standardising
+    /// it over the batch [default: standardised].
+    #[cfg_attr(feature = "clap", arg(long, requires = "advantage_beta"))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub advantage_scale: Option<f64>,
     /// Optimiser steps of plain imitation before the weights start (the head learns a value
     /// first) [default: 0].
     #[cfg_attr(
@@ -196,6 +201,7 @@ impl TrainOverrides {
             ("--advantage-value", self.advantage_value.is_some()),
             ("--advantage-estimate", self.advantage_estimate.is_some()),
             ("--advantage-clip", self.advantage_clip.is_some()),
+            ("--advantage-scale", self.advantage_scale.is_some()),
             ("--advantage-warmup", self.advantage_warmup.is_some()),
             ("--advantage-on-image", self.advantage_on_image),
             ("--rtg-scale", self.rtg_scale.is_some()),
@@ -230,6 +236,7 @@ impl TrainOverrides {
             ("--advantage-value", self.advantage_value.is_some()),
             ("--advantage-estimate", self.advantage_estimate.is_some()),
             ("--advantage-clip", self.advantage_clip.is_some()),
+            ("--advantage-scale", self.advantage_scale.is_some()),
             ("--advantage-warmup", self.advantage_warmup.is_some()),
             ("--advantage-on-image", self.advantage_on_image),
         ];
@@ -281,6 +288,9 @@ impl TrainOverrides {
         set(&mut loss.advantage_value, self.advantage_value);
         set(&mut loss.advantage_estimate, self.advantage_estimate);
         set(&mut loss.advantage_clip, self.advantage_clip);
+        if self.advantage_scale.is_some() {
+            loss.advantage_scale = self.advantage_scale;
+        }
         set(&mut loss.advantage_warmup_steps, self.advantage_warmup);
         loss.advantage_on_image |= self.advantage_on_image;
         set(&mut cfg.data.rtg_scale, self.rtg_scale);
