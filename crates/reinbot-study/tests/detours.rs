@@ -4,7 +4,9 @@
 //! and every demo succeeds. With the study's time to act, imitation (GR-1) copies the dawdling
 //! and often runs out of time, where GR-1 on the clean demos alone does not; ReinboT whose
 //! action loss weighs each step by exp(β·(g − ĝ)) against its own RTG head, under the study's
-//! discounted return, must keep the moves and drop the detours.
+//! discounted return, must keep the moves and drop the detours. The row is the one with value
+//! conditioning, which opened the drawer in every episode of seeds 0–9 (without it: 0.84,
+//! 0.40 on its worst seed; docs/STUDIES.md).
 
 use reinbot_core::Preset;
 use reinbot_reward::reward::RewardConfig;
@@ -35,7 +37,7 @@ fn advantage_weighting_keeps_the_moves_that_imitation_averages_with_detours() {
     let names = [
         "GR-1 (clean demos)",
         "GR-1 (all data)",
-        "ReinboT (dense, full, advantage)",
+        "ReinboT (dense, full, value, advantage)",
     ];
     let study = Study::load("detours").unwrap();
     let cfg = config(&study);
