@@ -9,6 +9,7 @@
 //! - [`image`]: RGB images, PNG bytes, PNG and GIF files.
 //! - [`plot`]: the figure canvas.
 //! - [`processor`]: raw robot values ↔ the network's normalised inputs and outputs.
+//! - [`returns`]: discounted returns of per-step rewards.
 //! - [`shard`]: one part of a job that is parallel by episode (`--shard I/N`).
 
 pub mod cameras;
@@ -18,6 +19,7 @@ pub mod embodiment;
 pub mod image;
 pub mod plot;
 pub mod processor;
+pub mod returns;
 pub mod shard;
 pub mod vocab;
 
@@ -29,9 +31,9 @@ pub use processor::Processor;
 pub use shard::Shard;
 pub use vocab::{
     AdvantageEstimate, AdvantageSignal, CameraFit, CameraRole, ChunkExecution, FailureMode,
-    GripperKind, PerComponent, Preset, RewardComponent, RewardMode, RewardPreset, RtgConditioning,
-    RtgScale, RwrWeighting, SceneName, Source, Stage, SubgoalSource, SuccessRule, Suite,
-    UnknownName, ValueComponent, Variant, VideoCodec,
+    GripperKind, PerComponent, Preset, ReferencePool, RewardComponent, RewardMode, RewardPreset,
+    RtgConditioning, RtgScale, RwrWeighting, SceneName, Source, Stage, SubgoalSource, SuccessRule,
+    Suite, UnknownName, ValueComponent, Variant, VideoCodec,
 };
 
 /// Errors from writing images.

@@ -223,7 +223,7 @@ vocabulary! {
     /// Where the sub-goals that r1 scores against and r2 counts come from.
     "sub-goal source", pub enum SubgoalSource {
         Own = "own": "detected in the episode itself (the paper): any trajectory achieves its own sub-goals",
-        Reference = "reference": "the keyframes of the nearest clean expert demo of the same task and scene, reached in order (ours); episodes without one use their own",
+        Reference = "reference": "the keyframes of the nearest reference demo of the same task and scene (`reference_pool`), reached in order (ours); episodes without one use their own",
     }
 }
 
@@ -241,6 +241,23 @@ impl RtgConditioning {
     /// Whether the action decoder reads a value (a return or an outcome) besides ĝ_hidden.
     pub const fn reads_value(self) -> bool {
         !matches!(self, RtgConditioning::Hidden)
+    }
+}
+
+vocabulary! {
+    /// Which episodes serve as references for [`SubgoalSource::Reference`].
+    "reference pool", pub enum ReferencePool {
+        Auto = "auto": "a task's clean expert demos where the data label any, else its successful episodes",
+        Experts = "experts": "clean (noise-free), successful expert demos only; a task without one uses its own sub-goals",
+        Successes = "successes": "any successful episode of the task, labelled or not (what a robot's own data can say)",
+    }
+}
+
+impl Default for ReferencePool {
+    /// Labelled demos where there are any, so the simulator's data are rewarded as before;
+    /// a robot's own data, which label none, still get references.
+    fn default() -> Self {
+        ReferencePool::Auto
     }
 }
 

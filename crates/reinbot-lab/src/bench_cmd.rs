@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Subcommand;
-use reinbot_core::Preset;
+use reinbot_core::{Preset, RewardPreset};
 use reinbot_reward::reward::RewardConfig;
 
 #[derive(Subcommand)]
@@ -42,6 +42,10 @@ pub enum BenchCommand {
         /// Episodes per task and quality level.
         #[arg(long, default_value_t = 4)]
         per_task: usize,
+        /// Collect no clean expert demos, as a robot's own data label none (reference sub-goals
+        /// then come from the successful episodes); the ranking is of the other four levels.
+        #[arg(long)]
+        no_clean_demos: bool,
         #[arg(long, value_enum, default_value_t = reinbot_core::RewardMode::DenseFull)]
         reward_mode: reinbot_core::RewardMode,
         /// Reward config (TOML) [default: the defaults].
@@ -129,14 +133,6 @@ pub enum BenchCommand {
     },
 }
 
-/// The reward config at `path`, else the paper's.
-fn reward_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
-    Ok(match path {
-        None => RewardConfig::default(),
-        Some(p) => RewardConfig::from_toml_file(p)?,
-    })
-}
-
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Subgoals {
@@ -149,7 +145,10 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             json,
         } => {
             let rules = [
-                ("config", reward_config(&config)?.subgoals),
+                (
+                    "config",
+                    RewardConfig::resolve(config.as_deref(), RewardPreset::Paper)?.subgoals,
+                ),
                 (
                     "noise_robust",
                     reinbot_reward::subgoal::SubgoalConfig::noise_robust(),
@@ -190,6 +189,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Returns {
             tasks,
             per_task,
+            no_clean_demos,
             reward_mode,
             config,
             rewards,
@@ -202,13 +202,12 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             } else {
                 tasks
             };
-            let rewards = match rewards {
-                Some(preset) => reinbot_reward::reward::RewardConfig::preset(preset),
-                None => reward_config(&config)?,
-            };
+            let rewards =
+                RewardConfig::resolve(config.as_deref(), rewards.unwrap_or(RewardPreset::Paper))?;
             let table = reinbot_study::returns::rank_returns(
                 &tasks,
                 per_task,
+                !no_clean_demos,
                 seed,
                 &rewards,
                 reward_mode,

@@ -223,8 +223,9 @@ pub struct LossConfig {
     /// Advantage weighting of the action terms (**ours**, IQL's policy extraction on
     /// ReinboT's expectile head): each step's action loss is weighted by exp(β·Â), Â the
     /// step's advantage g − ĝ (true minus predicted return-to-go, summed over the RTG vector,
-    /// ĝ detached) standardised over the batch, clipped at 20 and scaled to mean 1. 0 (the
-    /// default, the paper's) weighs every step alike.
+    /// ĝ detached) standardised over the batch (or divided by `advantage_scale` where that is
+    /// set), clipped at 20 and scaled to mean 1. 0 (the default, the paper's) weighs every step
+    /// alike.
     #[serde(default)]
     pub advantage_beta: f64,
     /// What that advantage measures; `outcome` needs the head's outcome

@@ -15,7 +15,7 @@ use reinbot_data::{Column, DataError, Episode};
 use serde::Serialize;
 use serde_json::json;
 
-use crate::reference::{Keyframes, ReferenceDemo, References};
+use crate::reference::{Candidate, Keyframes, ReferenceDemo, References, choose, task_of};
 use crate::reward::{
     EpisodeRewards, RewardConfig, RewardMode, SubgoalSource, Trajectory, episode_rewards,
     normalised, own_subgoals, rtg_for_mode, weighted,
@@ -58,10 +58,11 @@ pub struct RewardContext {
 
 impl RewardContext {
     /// From the whole dataset at `root`, so that every shard of it is rewarded alike.
-    pub fn of(
+    fn of(
         ds: &LeRobotDataset,
         root: &Path,
         cfg: &RewardConfig,
+        success: &SuccessFrom,
         pool: &rayon::ThreadPool,
     ) -> Result<Self, RewardError> {
         let (mean, std) = state_normalisation(ds, root)?;
@@ -72,7 +73,7 @@ impl RewardContext {
             references: References::default(),
             file: root.join("data").display().to_string(),
         };
-        ctx.references = references(ds, &ctx, cfg, pool)?;
+        ctx.references = references(ds, &ctx, cfg, success, pool)?;
         Ok(ctx)
     }
 }
@@ -117,29 +118,58 @@ pub fn rewards_of(
         && let Some(first) = states.first()
     {
         let start = normalised(first, &ctx.mean, &ctx.std);
-        traj.reference = ctx
-            .references
-            .nearest(index, &ep.meta.sim_task, ep.meta.scene, &start);
+        traj.reference = ctx.references.nearest(
+            index,
+            task_of(&ep.meta, &ep.instruction),
+            ep.meta.scene,
+            &start,
+        );
     }
     Ok(episode_rewards(&traj, cfg))
 }
 
-/// The dataset's reference demos ([`References::serves`]) with their own sub-goals as
+/// The dataset's reference demos (chosen by `cfg.reference_pool`) with their own sub-goals as
 /// keyframes; none unless `cfg` takes sub-goals from references.
-pub fn references(
+fn references(
     ds: &LeRobotDataset,
     ctx: &RewardContext,
     cfg: &RewardConfig,
+    success: &SuccessFrom,
     pool: &rayon::ThreadPool,
 ) -> Result<References, RewardError> {
     if cfg.subgoal_source != SubgoalSource::Reference {
         return Ok(References::default());
     }
-    let candidates: Vec<usize> = (0..ds.num_episodes())
-        .filter(|&e| References::serves(&ds.episode_meta(e)))
+    let flags = success.flags(ds, &ctx.file)?;
+    let candidates: Vec<Candidate> = ds
+        .episodes()
+        .iter()
+        .zip(flags)
+        .enumerate()
+        .map(|(e, (entry, ok))| {
+            let instruction = entry.tasks.first().map_or("", String::as_str);
+            Candidate::of(&ds.episode_meta(e), instruction, ok)
+        })
         .collect();
+    let (chosen, report) = choose(cfg.reference_pool, &candidates);
+    tracing::info!(
+        "reference sub-goals ({}): {} tasks scored against labelled expert demos, {} against \
+         their successful episodes{}",
+        cfg.reference_pool,
+        report.from_experts,
+        report.from_successes,
+        if report.without.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; {} with no reference use their own sub-goals: {}",
+                report.without.len(),
+                report.without.join(", ")
+            )
+        }
+    );
     let demos: Vec<Option<ReferenceDemo>> = pool.install(|| {
-        candidates
+        chosen
             .par_iter()
             .map(|&e| {
                 let ep = ds.read_episode(e)?;
@@ -154,7 +184,7 @@ pub fn references(
                 let keys = own_subgoals(&states, &actions, ctx.fps, &cfg.subgoals);
                 Ok(Some(ReferenceDemo {
                     episode: e,
-                    task: ep.meta.sim_task.clone(),
+                    task: task_of(&ep.meta, &ep.instruction).to_string(),
                     scene: ep.meta.scene,
                     start: norm[0].clone(),
                     keyframes: Keyframes {
@@ -373,6 +403,27 @@ impl SuccessFrom {
         Ok(from)
     }
 
+    /// Whether each episode of `ds` succeeded, without decoding its cameras.
+    fn flags(&self, ds: &LeRobotDataset, file: &str) -> Result<Vec<bool>, RewardError> {
+        let n = ds.num_episodes();
+        match *self {
+            Self::Recorded => ds.success_flags()?.ok_or_else(|| RewardError::Missing {
+                file: file.into(),
+                what: "a recorded success (`next.success` or reinbot metadata)".into(),
+            }),
+            Self::Assumed(success) => Ok(vec![success; n]),
+            Self::Reward(x) => (0..n)
+                .map(|e| {
+                    let ep =
+                        ds.read_episode_features(e, &|k| k == reinbot_core::columns::REWARD)?;
+                    Ok(ep
+                        .f32(reinbot_core::columns::REWARD)
+                        .is_some_and(|(_, r)| r.iter().any(|&v| v >= x)))
+                })
+                .collect(),
+        }
+    }
+
     /// Sets `ep`'s success in its metadata and its `next.success` column (added where absent).
     fn apply(&self, ep: &mut Episode, root: &Path, episode: usize) -> Result<(), RewardError> {
         let n = ep.len();
@@ -413,7 +464,7 @@ fn reward_into(
     let success = SuccessFrom::of(&ds, root, cfg)?;
     let pool = worker_pool(workers)?;
     let start = std::time::Instant::now();
-    let ctx = RewardContext::of(&ds, root, cfg, &pool)?;
+    let ctx = RewardContext::of(&ds, root, cfg, &success, &pool)?;
     let mut writer = DatasetWriter::create(out, WriterOptions::like(&ds, overwrite)?)?;
     let episodes: Vec<usize> = shard.range(ds.num_episodes()).collect();
     let n = episodes.len();
@@ -612,7 +663,8 @@ pub fn bench(
         .collect::<Result<_, _>>()?;
     let pool = worker_pool(threads)?;
     let frames: usize = episodes.iter().map(|e| e.len()).sum();
-    let ctx = RewardContext::of(&ds, root, cfg, &pool)?;
+    let success = SuccessFrom::of(&ds, root, cfg)?;
+    let ctx = RewardContext::of(&ds, root, cfg, &success, &pool)?;
     let start = std::time::Instant::now();
     pool.install(|| {
         episodes

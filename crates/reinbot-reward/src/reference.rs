@@ -8,9 +8,14 @@
 //! after keyframe j−1's whose normalised proprio state lies within `reach_tolerance` (mean
 //! squared difference) of it.
 //!
+//! Which episodes serve is [`ReferencePool`]'s choice: a robot's own data label no episode
+//! expert, so there (under `auto`) the task's successful episodes serve instead.
+//!
 //! [`SubgoalSource::Reference`]: reinbot_core::SubgoalSource::Reference
 
-use reinbot_core::{Image, SceneName, Source};
+use std::collections::{BTreeMap, BTreeSet};
+
+use reinbot_core::{Image, ReferencePool, SceneName, Source};
 use reinbot_data::episode::EpisodeMeta;
 
 /// A clean demonstration's keyframes: what the other episodes of its task are scored against.
@@ -41,16 +46,95 @@ pub struct References {
     pub demos: Vec<ReferenceDemo>,
 }
 
-impl References {
-    /// Whether an episode can serve as a reference: a clean (noise-free), successful expert
-    /// demo of a known task.
-    pub fn serves(meta: &EpisodeMeta) -> bool {
-        meta.source == Source::Expert
-            && meta.success
-            && meta.noise == 0.0
-            && !meta.sim_task.is_empty()
-    }
+/// What the choice of references reads of one episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// [`task_of`] the episode; empty for play.
+    pub task: String,
+    /// A clean (noise-free) expert demo by its metadata.
+    pub labelled_expert: bool,
+    /// Whether it succeeded, as the reward config's `success` rule decides.
+    pub success: bool,
+}
 
+impl Candidate {
+    pub fn of(meta: &EpisodeMeta, instruction: &str, success: bool) -> Self {
+        Self {
+            task: task_of(meta, instruction).to_string(),
+            labelled_expert: meta.source == Source::Expert && meta.noise == 0.0,
+            success,
+        }
+    }
+}
+
+/// The task whose episodes an episode is scored against: the simulator's task id, else (a
+/// robot's own data) its instruction.
+pub fn task_of<'a>(meta: &'a EpisodeMeta, instruction: &'a str) -> &'a str {
+    if meta.sim_task.is_empty() {
+        instruction
+    } else {
+        &meta.sim_task
+    }
+}
+
+/// How each task's references were chosen, for the reward pass to print.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PoolReport {
+    /// Tasks whose references are labelled expert demos.
+    pub from_experts: usize,
+    /// Tasks with no labelled expert demo whose successful episodes serve.
+    pub from_successes: usize,
+    /// Tasks with no episode that can serve (their episodes use their own sub-goals, as does
+    /// a task's only reference: an episode is never its own).
+    pub without: Vec<String>,
+}
+
+/// The episodes (indices into `episodes`) that serve as references under `pool`: successful
+/// ones of a known task, labelled expert demos for `experts`, any for `successes`, and for
+/// `auto` labelled ones in the tasks that have any and any elsewhere.
+pub fn choose(pool: ReferencePool, episodes: &[Candidate]) -> (Vec<usize>, PoolReport) {
+    let serves_as_expert = |c: &Candidate| c.success && c.labelled_expert;
+    let labelled: BTreeSet<&str> = episodes
+        .iter()
+        .filter(|c| serves_as_expert(c))
+        .map(|c| c.task.as_str())
+        .collect();
+    let chosen: Vec<usize> = (0..episodes.len())
+        .filter(|&e| {
+            let c = &episodes[e];
+            !c.task.is_empty()
+                && match pool {
+                    ReferencePool::Experts => serves_as_expert(c),
+                    ReferencePool::Successes => c.success,
+                    ReferencePool::Auto if labelled.contains(c.task.as_str()) => {
+                        serves_as_expert(c)
+                    }
+                    ReferencePool::Auto => c.success,
+                }
+        })
+        .collect();
+    let mut per_task: BTreeMap<&str, usize> = episodes
+        .iter()
+        .filter(|c| !c.task.is_empty())
+        .map(|c| (c.task.as_str(), 0))
+        .collect();
+    for &e in &chosen {
+        *per_task.entry(episodes[e].task.as_str()).or_default() += 1;
+    }
+    let mut report = PoolReport::default();
+    for (task, n) in per_task {
+        if n == 0 {
+            report.without.push(task.to_string());
+        } else if labelled.contains(task) && pool != ReferencePool::Successes {
+            report.from_experts += 1;
+        } else {
+            report.from_successes += 1;
+        }
+    }
+    (chosen, report)
+}
+
+impl References {
     /// The keyframes that episode `episode` of `task` in `scene` is scored against: those of
     /// the reference demo of the same task and scene, other than the episode itself, whose
     /// normalised start is nearest `start`. `None` where there is none (play, imported data, a
@@ -144,6 +228,49 @@ mod tests {
         assert_eq!(refs.nearest(3, "open_drawer", SceneName::D, &[0.0]), None);
         assert_eq!(refs.nearest(9, "", SceneName::A, &[0.0]), None);
         assert_eq!(refs.nearest(9, "turn_on_led", SceneName::A, &[0.0]), None);
+    }
+
+    #[test]
+    fn a_task_without_labelled_demos_draws_its_references_from_its_successes() {
+        let c = |task: &str, labelled_expert: bool, success: bool| Candidate {
+            task: task.into(),
+            labelled_expert,
+            success,
+        };
+        let eps = [
+            c("open_drawer", true, true),
+            c("open_drawer", false, true),
+            c("open_drawer", true, false),
+            c("pick up the cup", false, true),
+            c("pick up the cup", false, false),
+            c("pick up the cup", false, true),
+            c("wipe the table", false, false),
+            c("", false, true),
+        ];
+        let (auto, report) = choose(ReferencePool::Auto, &eps);
+        assert_eq!(auto, vec![0, 3, 5]);
+        assert_eq!(
+            report,
+            PoolReport {
+                from_experts: 1,
+                from_successes: 1,
+                without: vec!["wipe the table".into()],
+            }
+        );
+        assert_eq!(choose(ReferencePool::Experts, &eps).0, vec![0]);
+        let (successes, report) = choose(ReferencePool::Successes, &eps);
+        assert_eq!(successes, vec![0, 1, 3, 5]);
+        assert_eq!((report.from_experts, report.from_successes), (0, 2));
+        // The simulator's task id names the task; a robot's own data, the instruction.
+        let meta = EpisodeMeta {
+            sim_task: "open_drawer".into(),
+            ..EpisodeMeta::default()
+        };
+        assert_eq!(task_of(&meta, "open the drawer"), "open_drawer");
+        assert_eq!(
+            task_of(&EpisodeMeta::default(), "open the drawer"),
+            "open the drawer"
+        );
     }
 
     #[test]

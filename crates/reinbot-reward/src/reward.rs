@@ -1,8 +1,9 @@
 //! Dense rewards r1–r4 and returns-to-go (paper §4.1, docs/DESIGN.md §2), and the sparse
 //! baselines of Table 1.
 
+pub use reinbot_core::returns::discounted_return;
 use reinbot_core::vocab::{PerComponent, RewardComponent};
-pub use reinbot_core::{Image, RewardMode, SubgoalSource};
+pub use reinbot_core::{Image, ReferencePool, RewardMode, SubgoalSource};
 use serde::{Deserialize, Serialize};
 
 use crate::RewardError;
@@ -67,6 +68,10 @@ pub struct RewardConfig {
     /// With reference sub-goals: the largest mean squared difference of normalised proprio
     /// states at which a reference keyframe counts as reached.
     pub reach_tolerance: f32,
+    /// With reference sub-goals: which episodes serve as references (`auto`, the default, is
+    /// not written, so rewards recorded before it existed still match).
+    #[serde(skip_serializing_if = "is_auto")]
+    pub reference_pool: ReferencePool,
     pub orb: OrbConfig,
     /// Where each episode's success comes from.
     pub success: reinbot_core::SuccessRule,
@@ -88,6 +93,7 @@ impl Default for RewardConfig {
             subgoals: SubgoalConfig::default(),
             subgoal_source: SubgoalSource::Own,
             reach_tolerance: REACH_TOLERANCE,
+            reference_pool: ReferencePool::Auto,
             orb: OrbConfig::default(),
             success: reinbot_core::SuccessRule::Recorded,
             success_threshold: None,
@@ -99,6 +105,10 @@ impl Default for RewardConfig {
 /// still match.
 fn is_one(v: &f32) -> bool {
     *v == 1.0
+}
+
+fn is_auto(pool: &ReferencePool) -> bool {
+    *pool == ReferencePool::Auto
 }
 
 impl RewardConfig {
@@ -113,6 +123,18 @@ impl RewardConfig {
             toml::from_str(&text).map_err(|e| bad(format!("{e} (fields of RewardConfig)")))?;
         cfg.check().map_err(bad)?;
         Ok(cfg)
+    }
+
+    /// The config in `file` where one is given, else `preset`'s (the CLIs' `--reward-config` /
+    /// `--config` against `--rewards`).
+    pub fn resolve(
+        file: Option<&std::path::Path>,
+        preset: reinbot_core::RewardPreset,
+    ) -> Result<Self, RewardError> {
+        match file {
+            Some(path) => Self::from_toml_file(path),
+            None => Ok(Self::preset(preset)),
+        }
     }
 
     /// The first field out of range, named with what it takes.
@@ -476,28 +498,6 @@ pub fn weighted(components: &[PerComponent<f32>], cfg: &RewardConfig) -> Vec<Per
         .collect()
 }
 
-/// Undiscounted return-to-go: g_t = Σ_{j ≥ t} r_j.
-pub fn return_to_go(rewards: &[f32]) -> Vec<f32> {
-    let mut out = vec![0.0; rewards.len()];
-    let mut acc = 0.0;
-    for t in (0..rewards.len()).rev() {
-        acc += rewards[t];
-        out[t] = acc;
-    }
-    out
-}
-
-/// Discounted return Σ_i γ^{i-t} r_i (RWR's weights).
-pub fn discounted_return(rewards: &[f32], gamma: f32) -> Vec<f32> {
-    let mut out = vec![0.0; rewards.len()];
-    let mut acc = 0.0;
-    for t in (0..rewards.len()).rev() {
-        acc = rewards[t] + gamma * acc;
-        out[t] = acc;
-    }
-    out
-}
-
 /// The factor every reward of an `n`-step episode is scaled by before summing.
 pub fn length_scale(n: usize, cfg: &RewardConfig) -> f32 {
     if cfg.length_normalize > 0.0 && n > 0 {
@@ -771,9 +771,6 @@ mod tests {
 
     #[test]
     fn returns_to_go_sum_the_future_and_modes_have_their_shapes() {
-        assert_eq!(return_to_go(&[1.0, 2.0, 3.0]), vec![6.0, 5.0, 3.0]);
-        let d = discounted_return(&[1.0, 1.0, 1.0], 0.9);
-        assert!((d[0] - 2.71).abs() < 1e-6 && (d[2] - 1.0).abs() < 1e-6);
         let (states, actions, frames) = traj_data();
         let traj = trajectory(&states, &actions, &frames, true);
         let c = cfg();

@@ -147,10 +147,7 @@ impl StudyArgs {
             device: self.device.clone(),
             gifs: 2,
             command: std::env::args().collect::<Vec<_>>().join(" "),
-            rewards: match &self.reward_config {
-                Some(path) => RewardConfig::from_toml_file(path)?,
-                None => RewardConfig::preset(self.rewards),
-            },
+            rewards: RewardConfig::resolve(self.reward_config.as_deref(), self.rewards)?,
         })
     }
 }
@@ -263,15 +260,12 @@ impl TwoModeArgs {
     /// rewarded by `--reward-config`, else `--rewards`, else the study's `rewards`, else
     /// the paper's config.
     pub fn config(&self, study_rewards: Option<RewardPreset>) -> Result<StudyConfig> {
-        let rewards = match &self.reward_config {
-            Some(path) => RewardConfig::from_toml_file(path)?,
-            // The paper's reward: value conditioning 1.00 on two_mode, 0.67 under `ranked`.
-            None => RewardConfig::preset(
-                self.rewards
-                    .or(study_rewards)
-                    .unwrap_or(RewardPreset::Paper),
-            ),
-        };
+        // The paper's reward by default: value conditioning 1.00 on two_mode, 0.67 under `ranked`.
+        let preset = self
+            .rewards
+            .or(study_rewards)
+            .unwrap_or(RewardPreset::Paper);
+        let rewards = RewardConfig::resolve(self.reward_config.as_deref(), preset)?;
         Ok(StudyConfig {
             recipe: self
                 .recipe

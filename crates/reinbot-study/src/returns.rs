@@ -59,11 +59,13 @@ fn quality(source: Source, noise: f32, success: bool) -> Option<usize> {
     }
 }
 
-/// Collects `per_task` episodes per task and quality level into `dir`, rewards them with
+/// Collects `per_task` episodes per task and quality level into `dir` (without the clean
+/// expert level unless `clean_demos`, as a robot's own data label none), rewards them with
 /// `rewards`, and ranks each task's episodes under `mode`'s return.
 pub fn rank_returns(
     tasks: &[Task],
     per_task: usize,
+    clean_demos: bool,
     seed: u64,
     rewards: &RewardConfig,
     mode: RewardMode,
@@ -72,7 +74,7 @@ pub fn rank_returns(
     let mut recipe = Recipe::built_in(BuiltInRecipe::Tiny);
     recipe.seed = seed;
     recipe.tasks = tasks.to_vec();
-    recipe.expert_per_task = per_task;
+    recipe.expert_per_task = if clean_demos { per_task } else { 0 };
     recipe.noisy_per_task = per_task;
     recipe.noise_levels = NOISE_LEVELS
         .iter()

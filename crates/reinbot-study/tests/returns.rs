@@ -14,6 +14,7 @@ fn rank_three_tasks(cfg: &RewardConfig) -> Vec<reinbot_study::returns::TaskRanki
     rank_returns(
         &tasks,
         3,
+        true,
         0,
         cfg,
         RewardMode::DenseFull,
@@ -46,6 +47,7 @@ fn each_task_is_ranked_and_the_sparse_return_pays_failures_nothing() {
     let sparse = rank_returns(
         &tasks,
         3,
+        true,
         0,
         &RewardConfig::default(),
         RewardMode::Sparse,

@@ -21,7 +21,7 @@ use reinbot_model::{LanguageInput, words_batch};
 use crate::TrainError;
 use crate::config::{Stage, TrainConfig, Variant};
 use crate::processor::processor_from_dataset;
-use crate::targets::{discounted_returns, episode_rewards, episode_rtg, rwr_weights};
+use crate::targets::{episode_rewards, episode_rtg, rwr_weights};
 
 /// A seeded ChaCha stream for (seed, purpose, index): the same numbers on every run and
 /// platform, and independent of how many were drawn before (so resuming is exact).
@@ -232,9 +232,9 @@ impl TrainData {
             _ => Vec::new(),
         };
         let returns = match self.cfg.variant {
-            Variant::Rwr => discounted_returns(
+            Variant::Rwr => reinbot_core::returns::discounted_return(
                 &episode_rewards(&w.episode, self.cfg.reward_mode)?,
-                self.cfg.rwr_gamma,
+                self.cfg.rwr_gamma as f32,
             ),
             _ => Vec::new(),
         };

@@ -47,7 +47,8 @@ pub struct TrainOverrides {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rtg_weight: Option<f64>,
     /// Weight each step's action loss by exp(β·advantage), the advantage being the true minus
-    /// the RTG head's predicted return-to-go, standardised per batch (ours; 0: the paper's).
+    /// the RTG head's predicted return-to-go, standardised per batch unless --advantage-scale
+    /// is given (ours; 0: the paper's).
     #[cfg_attr(feature = "clap", arg(long, value_name = "BETA"))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub advantage_beta: Option<f64>,

@@ -55,17 +55,6 @@ pub fn episode_rewards(ep: &Episode, mode: RewardMode) -> Result<Vec<f32>, Train
     Ok(column(ep, mode.reward_column())?.1.to_vec())
 }
 
-/// G_t = Σ_{i ≥ t} γ^{i−t} r_i.
-pub fn discounted_returns(rewards: &[f32], gamma: f64) -> Vec<f32> {
-    let mut out = vec![0.0f32; rewards.len()];
-    let mut acc = 0.0f64;
-    for t in (0..rewards.len()).rev() {
-        acc = rewards[t] as f64 + gamma * acc;
-        out[t] = acc as f32;
-    }
-    out
-}
-
 /// RWR weights over the batch, normalised to mean 1 over the valid entries (0 elsewhere):
 /// the discounted return itself (clipped at 0), or exp of its batch-standardised value.
 pub fn rwr_weights(returns: &[f32], valid: &[f32], weighting: RwrWeighting) -> Vec<f32> {
@@ -126,15 +115,6 @@ fn exponential_weights(returns: &[f32], valid: &[f32]) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn discounted_returns_follow_the_definition() {
-        let g = discounted_returns(&[1.0, 0.0, 2.0], 0.9);
-        let want = [1.0 + 0.81 * 2.0, 0.9 * 2.0, 2.0];
-        for (a, b) in g.iter().zip(want) {
-            assert!((a - b).abs() < 1e-6, "{g:?}");
-        }
-    }
 
     #[test]
     fn rwr_weights_follow_the_returns_and_average_one() {

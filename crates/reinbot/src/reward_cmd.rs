@@ -5,10 +5,16 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use reinbot_core::RewardPreset;
 use reinbot_reward::dataset::{reward_dataset, summarise};
 use reinbot_reward::metrics::{mse, ssim};
 use reinbot_reward::orb::{OrbConfig, orb_match};
 use reinbot_reward::reward::RewardConfig;
+
+/// What `reinbot reward` rewards a dataset with when nothing says otherwise: of the presets,
+/// the one whose return ranks behaviour within a task best (`reinbot-lab bench returns`,
+/// docs/reward.md) and that every study here trains on.
+const DEFAULT_PRESET: RewardPreset = RewardPreset::Ranked;
 
 #[derive(Args)]
 #[command(args_conflicts_with_subcommands = true)]
@@ -18,9 +24,13 @@ pub struct RewardArgs {
     /// Dataset to compute rewards, sub-goals and returns-to-go for (stored as columns).
     dir: Option<PathBuf>,
     /// Reward config (TOML, fields of RewardConfig) [default: the config the dataset's rewards
-    /// were computed with, else the paper's].
-    #[arg(long)]
+    /// were computed with, else the `--rewards` preset].
+    #[arg(long, conflicts_with = "rewards")]
     config: Option<PathBuf>,
+    /// A named reward config instead of a file [default: the config the dataset's rewards were
+    /// computed with, else `ranked`, the return that ranks behaviour (docs/reward.md)].
+    #[arg(long, value_name = "PRESET")]
+    rewards: Option<reinbot_core::RewardPreset>,
     /// Recompute even if the dataset has rewards under the same config.
     #[arg(long)]
     force: bool,
@@ -72,14 +82,6 @@ fn load_png(path: &Path) -> Result<reinbot_core::Image> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     reinbot_core::image::decode_png(&bytes)
         .map_err(|e| anyhow::anyhow!("{}: not a readable PNG: {e}", path.display()))
-}
-
-/// The reward config at `path`, else the paper's.
-pub fn load_config(path: &Option<PathBuf>) -> Result<RewardConfig> {
-    Ok(match path {
-        None => RewardConfig::default(),
-        Some(p) => RewardConfig::from_toml_file(p)?,
-    })
 }
 
 /// Which of the sub-goal fields taken from the embodiment (`subgoals.joints`,
@@ -165,16 +167,25 @@ pub fn run(args: RewardArgs) -> Result<()> {
             // Without --config, rewards already in the dataset keep the config they were made
             // with (so --summary or --plot never silently recompute them with the defaults).
             // Sub-goal fields a new config does not set come from the dataset's embodiment.
-            let mut cfg = match (&args.config, reinbot_reward::dataset::recorded(&dir)) {
-                (None, Some(recorded)) => recorded,
-                (Some(path), _) => {
-                    let mut cfg = load_config(&args.config)?;
+            let recorded = reinbot_reward::dataset::recorded(&dir);
+            let mut cfg = match (&args.config, args.rewards, recorded) {
+                (None, None, Some(recorded)) => recorded,
+                (Some(path), _, _) => {
+                    let mut cfg = RewardConfig::from_toml_file(path)?;
                     let (joints, gripper) = unset_subgoal_fields(path)?;
                     fill_from_embodiment(&dir, &mut cfg, joints, gripper)?;
                     cfg
                 }
-                (None, None) => {
-                    let mut cfg = RewardConfig::default();
+                (None, preset, _) => {
+                    let preset = preset.unwrap_or_else(|| {
+                        eprintln!(
+                            "{}: rewarding with the `{DEFAULT_PRESET}` preset, the default \
+                             (--rewards paper for the paper's weights, --config FILE for your own)",
+                            dir.display()
+                        );
+                        DEFAULT_PRESET
+                    });
+                    let mut cfg = RewardConfig::preset(preset);
                     fill_from_embodiment(&dir, &mut cfg, true, true)?;
                     cfg
                 }

@@ -148,7 +148,11 @@ fn a_robot_with_its_own_conventions_trains_and_acts_in_them() {
     assert_eq!((e.state_dim, e.action_dim), (39, 4));
     assert_eq!(e.gripper.action.open, -1.0);
 
-    ok(reinbot(&["reward", data_s]), "reward");
+    let said = ok(reinbot(&["reward", data_s]), "reward");
+    assert!(
+        said.contains("rewarding with the `ranked` preset, the default"),
+        "{said}"
+    );
     let run = tmp.path().join("run");
     let train = ok(
         reinbot(&[
@@ -196,6 +200,34 @@ fn a_robot_with_its_own_conventions_trains_and_acts_in_them() {
             a[0]
         );
     }
+}
+
+#[test]
+fn reference_subgoals_come_from_the_successful_episodes_where_none_is_labelled_expert() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    write_dataset(&data, state_names(), action_names());
+    let data_s = data.to_str().unwrap();
+    let said = ok(
+        reinbot(&["reward", data_s, "--rewards", "reference"]),
+        "reward --rewards reference",
+    );
+    assert!(
+        said.contains(
+            "reference sub-goals (auto): 0 tasks scored against labelled expert demos, 1 against \
+             their successful episodes"
+        ),
+        "{said}"
+    );
+    let meta = std::fs::read_to_string(data.join("meta/reinbot_reward.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&meta).unwrap();
+    // The successes of "pick up the puck" (even episodes); the failures score against them.
+    assert_eq!(v["reference_episodes"], serde_json::json!([0, 2, 4]), "{v}");
+    assert_eq!(v["config"]["subgoal_source"], "reference");
+    assert_eq!(
+        v["config"]["weights"][3], 1.0,
+        "not the `ranked` weights: {v}"
+    );
 }
 
 #[test]
