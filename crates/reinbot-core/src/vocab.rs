@@ -213,7 +213,7 @@ vocabulary! {
     "reward preset", pub enum RewardPreset {
         Paper = "paper": "the paper's weights (0.1, 0.1, 0.01, 0.1), r3 on per-step differences",
         Ranked = "ranked": "ours: r3 in physical units, completion weighted 1.0, so the return ranks behaviour within a task",
-        Reference = "reference": "ours: `ranked`, with r1's targets and r2's count taken from the nearest clean expert demo of the same task",
+        Reference = "reference": "ours: `ranked`, with r1's targets and r2's count taken from the nearest reference demo of the same task (its clean expert demos, else its successful episodes)",
         Untimed = "untimed": "ours: `ranked` with completion paid on a success's last steps only (weight 10), so the return-to-go ranks behaviour without counting down the time left",
         Discounted = "discounted": "ours: `untimed`, discounted at γ = 0.97 and not length-normalised, so an action that delays success lowers its own return-to-go (what advantage weighting needs)",
     }
