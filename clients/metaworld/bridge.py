@@ -3,6 +3,7 @@ by lerobot's own writer, and evaluation of a policy served by `reinbot serve` on
 
     python bridge.py collect --out DIR --writer-python LEROBOT_PY [--camera corner] [--size 84]
                              [--tasks drawer-close-v3,...] [--episodes 10] [--noise 0,0.1,0.3]
+                             [--bias 0.5] [--policy-port 8000 --policy-episodes 10]
     python bridge.py evaluate --port 8000 [--camera corner] [--tasks ...] [--episodes 10]
 
 Nothing is converted: the data are Meta-World's own, and so is what the served policy gets
@@ -17,6 +18,11 @@ and sends back.
 `collect` runs under the Meta-World venv and hands the episodes to `bridge.py write` under a
 Python with lerobot 0.6.1 (`--writer-python`), which calls `LeRobotDataset.create` /
 `add_frame` / `save_episode` / `finalize` as a user's recording script would.
+
+Mixed-quality data beside the noisy experts: `--bias` levels run the expert with a constant
+push of that size in a random direction of the hand (drawn per episode), and `--policy-port`
+records `--policy-episodes` rollouts per task of a policy served there (a weak trained one: the
+paper's failure data), under `--policy-noise`, successes and failures kept.
 
 Episodes end at the task's success (plus `--tail` steps) or after `--max-steps`. Collection
 uses MT1 tasks 0..24 of each environment (object and goal placements); evaluation uses 25..49,
@@ -123,19 +129,23 @@ def camera_of(env, args) -> Camera | None:
 # collect
 
 
-def rollout(env, expert, camera, rng, noise, max_steps, tail) -> dict:
-    """One episode of the expert under Gaussian action noise, as Meta-World reports it."""
+def rollout(env, act, camera, rng, noise, max_steps, tail, bias=None) -> dict:
+    """One episode of `act(obs, look, step)` under Gaussian action noise and a constant `bias`,
+    as Meta-World reports it."""
     obs, _ = env.reset()
     states, actions, frames, rewards, successes = [], [], [], [], []
     success, after = False, 0
-    for _ in range(max_steps):
-        a = np.clip(expert.get_action(obs), -1.0, 1.0)
+    for step in range(max_steps):
+        frame = camera.frame() if camera is not None else None
+        a = np.clip(act(obs, lambda: frame, step), -1.0, 1.0)
+        if bias is not None:
+            a = np.clip(a + bias, -1.0, 1.0)
         if noise > 0:
             a = np.clip(a + rng.normal(0.0, noise, size=a.shape), -1.0, 1.0)
         states.append(np.asarray(obs, dtype=np.float32))
         actions.append(a.astype(np.float32))
-        if camera is not None:
-            frames.append(camera.frame())
+        if frame is not None:
+            frames.append(frame)
         obs, reward, _, truncated, info = env.step(a)
         success = success or info.get("success", 0.0) > 0.5
         rewards.append(float(reward))
@@ -156,10 +166,21 @@ def rollout(env, expert, camera, rng, noise, max_steps, tail) -> dict:
     }
 
 
+def biased(rng, size: float) -> np.ndarray:
+    """A constant push of `size` on the hand in a random direction; the grip is left alone."""
+    u = rng.normal(size=3)
+    return np.concatenate([size * u / np.linalg.norm(u), [0.0]]).astype(np.float32)
+
+
 def collect(args) -> int:
     tasks = [t for t in args.tasks.split(",") if t]
     noise_levels = [float(x) for x in args.noise.split(",") if x]
+    bias_levels = [float(x) for x in args.bias.split(",") if x]
+    policy = connect(args.host, args.policy_port, args.api_key, args.camera) if args.policy_port else None
     rng = np.random.default_rng(args.seed)
+    # The policy's noise has a stream of its own, so the experts' episodes are the same with
+    # or without its rollouts.
+    policy_rng = np.random.default_rng([args.seed, 1])
     out = Path(args.out)
     staging = out.parent / f".{out.name}.episodes-{os.getpid()}"
     if staging.exists():
@@ -170,19 +191,34 @@ def collect(args) -> int:
         env, placements = make_env(env_name, args.seed)
         camera = camera_of(env, args)
         expert = expert_for(env_name)
-        for level, noise in enumerate(noise_levels):
+        # (what runs, noise, bias size, how many): the expert at each noise level, then biased,
+        # then the served policy; each goes on through the placements, up to 25 distinct ones.
+        kinds = [("expert", noise, 0.0, args.episodes) for noise in noise_levels]
+        kinds += [("expert", 0.0, size, args.episodes) for size in bias_levels]
+        if policy is not None:
+            kinds.append(("policy", args.policy_noise, 0.0, args.policy_episodes))
+        n = 0
+        for who, noise, size, count in kinds:
             ok = 0
-            for k in range(args.episodes):
-                # Each noise level goes on through the placements: as many distinct ones as
-                # there are episodes, up to 25.
-                n = level * args.episodes + k
+            for _ in range(count):
                 env.set_task(placements[COLLECT_PLACEMENTS[n % len(COLLECT_PLACEMENTS)]])
-                ep = rollout(env, expert, camera, rng, noise, args.max_steps, args.tail)
+                n += 1
+                if who == "policy":
+                    act = policy.actor(env_name)
+                else:
+                    act = lambda obs, look, step: expert.get_action(obs)  # noqa: E731
+                bias = biased(rng, size) if size > 0 else None
+                stream = policy_rng if who == "policy" else rng
+                ep = rollout(env, act, camera, stream, noise, args.max_steps, args.tail, bias)
                 ok += ep["success"]
                 i = len(meta)
                 np.savez(staging / f"{i:05d}.npz", **{k: v for k, v in ep.items() if k != "success" and v is not None})
-                meta.append({"env": env_name, "task": instruction(env_name), "noise": noise, "success": bool(ep["success"])})
-            print(f"{env_name:24s} noise {noise:<4} success {ok}/{args.episodes}", flush=True)
+                meta.append(
+                    {"env": env_name, "task": instruction(env_name), "policy": who == "policy",
+                     "noise": noise, "bias": size, "success": bool(ep["success"])}
+                )
+            label = f"{who} noise {noise:<4}" + (f" bias {size}" if size > 0 else "")
+            print(f"{env_name:24s} {label:24s} success {ok}/{count}", flush=True)
         if camera is not None:
             camera.close()
     (staging / "episodes.json").write_text(
@@ -200,6 +236,15 @@ def collect(args) -> int:
 
 # --------------------------------------------------------------------------------------------
 # write (under a Python with lerobot)
+
+
+def source_of(m: dict) -> str:
+    """reinbot's data-source label of a staged episode."""
+    if m.get("policy"):
+        return "rollout"
+    if not m["success"]:
+        return "failed"
+    return "expert" if m["noise"] == 0 and m.get("bias", 0) == 0 else "noisy"
 
 
 def write(args) -> int:
@@ -247,7 +292,7 @@ def write(args) -> int:
     sources = [
         {
             "episode_index": i,
-            "source": "expert" if m["noise"] == 0 and m["success"] else ("noisy" if m["success"] else "failed"),
+            "source": source_of(m),
             "sim_task": m["env"],
             "noise": m["noise"],
             "success": m["success"],
@@ -270,19 +315,47 @@ def write(args) -> int:
 # evaluate
 
 
-def evaluate(args) -> int:
+class Policy:
+    """A policy served by `reinbot serve`, over the openpi protocol."""
+
+    def __init__(self, client, meta: dict, camera: str):
+        self.client, self.camera = client, camera
+        self.image_keys = meta.get("image_keys") or []
+        self.state_key, self.prompt_key = meta["state_key"], meta["prompt_key"]
+
+    def actor(self, env_name: str, replan: int = 1):
+        """`act(obs, look, step)` for one episode, `look()` giving the camera's frame: asks again
+        every `replan` actions and sends `"reset": true` at step 0."""
+        plan = []
+
+        def act(obs, look, step):
+            if step == 0:
+                plan.clear()
+            if not plan:
+                request = {self.state_key: np.asarray(obs, np.float32), self.prompt_key: instruction(env_name), "reset": step == 0}
+                if self.image_keys:
+                    request[self.image_keys[0]] = look()
+                plan.extend(self.client.infer(request)["actions"][: max(1, replan)])
+            return np.asarray(plan.pop(0), np.float32)
+
+        return act
+
+
+def connect(host: str, port: int, api_key, camera: str) -> Policy:
     from openpi_client import websocket_client_policy
 
-    policy = websocket_client_policy.WebsocketClientPolicy(host=args.host, port=args.port, api_key=args.api_key)
-    meta = policy.get_server_metadata()
+    client = websocket_client_policy.WebsocketClientPolicy(host=host, port=port, api_key=api_key)
+    meta = client.get_server_metadata()
     image_keys = meta.get("image_keys") or []
-    if len(image_keys) > 1 or (image_keys and args.camera == "none"):
-        print(f"the served policy wants cameras {image_keys}; this bridge sends one (--camera)", file=sys.stderr)
-        return 2
-    if not image_keys and args.camera != "none":
-        print(f"the served policy takes no camera: pass --camera none (not {args.camera})", file=sys.stderr)
-        return 2
-    state_key, prompt_key = meta["state_key"], meta["prompt_key"]
+    if len(image_keys) > 1 or (image_keys and camera == "none"):
+        sys.exit(f"the served policy wants cameras {image_keys}; this bridge sends one (--camera)")
+    if not image_keys and camera != "none":
+        sys.exit(f"the served policy takes no camera: pass --camera none (not {camera})")
+    return Policy(client, meta, camera)
+
+
+def evaluate(args) -> int:
+    policy = connect(args.host, args.port, args.api_key, args.camera)
     tasks = [t for t in args.tasks.split(",") if t]
     results = {}
     t0 = time.time()
@@ -293,14 +366,10 @@ def evaluate(args) -> int:
         for k in range(args.episodes):
             env.set_task(placements[EVAL_PLACEMENTS[k % len(EVAL_PLACEMENTS)]])
             obs, _ = env.reset()
-            success, plan, step = False, [], 0
+            act, success, step = policy.actor(env_name, args.replan), False, 0
             for step in range(args.max_steps):
-                if not plan:
-                    request = {state_key: np.asarray(obs, np.float32), prompt_key: instruction(env_name), "reset": step == 0}
-                    if camera is not None:
-                        request[image_keys[0]] = camera.frame()
-                    plan = list(policy.infer(request)["actions"][: max(1, args.replan)])
-                obs, _, _, truncated, info = env.step(np.clip(plan.pop(0), -1.0, 1.0))
+                look = camera.frame if camera is not None else lambda: None
+                obs, _, _, truncated, info = env.step(np.clip(act(obs, look, step), -1.0, 1.0))
                 if info.get("success", 0.0) > 0.5:
                     success = True
                     break
@@ -332,18 +401,20 @@ def main() -> int:
     c.add_argument("--out", required=True)
     c.add_argument("--writer-python", default=sys.executable, help="a Python with lerobot 0.6.1 [default: this one]")
     c.add_argument("--tasks", default=DEFAULT_TASKS, help="comma-separated Meta-World v3 env names")
-    c.add_argument("--episodes", type=int, default=10, help="episodes per task and noise level")
+    c.add_argument("--episodes", type=int, default=10, help="episodes per task and noise or bias level")
     c.add_argument("--noise", default="0,0.1,0.3", help="action-noise std levels, comma-separated")
     c.add_argument("--max-steps", type=int, default=200)
     c.add_argument("--tail", type=int, default=10, help="steps recorded after success")
+    c.add_argument("--bias", default="", help="sizes of a constant push on the hand, comma-separated (biased experts)")
+    c.add_argument("--policy-port", type=int, default=None, help="also record rollouts of the policy served here")
+    c.add_argument("--policy-episodes", type=int, default=10, help="rollouts per task of that policy")
+    c.add_argument("--policy-noise", type=float, default=0.0, help="action-noise std on those rollouts")
     c.add_argument("--seed", type=int, default=0)
     w = sub.add_parser("write", help="(run by collect) write staged episodes with lerobot's writer")
     w.add_argument("--episodes", required=True)
     w.add_argument("--out", required=True)
     e = sub.add_parser("evaluate", help="success rates of a policy served by `reinbot serve`")
-    e.add_argument("--host", default="localhost")
     e.add_argument("--port", type=int, default=8000)
-    e.add_argument("--api-key", default=None)
     e.add_argument("--tasks", default=DEFAULT_TASKS)
     e.add_argument("--episodes", type=int, default=10, help="episodes per task")
     e.add_argument("--max-steps", type=int, default=200)
@@ -351,6 +422,8 @@ def main() -> int:
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--out", default=None, help="also write the report here (JSON)")
     for q in (c, e):
+        q.add_argument("--host", default="localhost", help="where the served policy runs")
+        q.add_argument("--api-key", default=None)
         q.add_argument("--camera", default="corner", help="a Meta-World camera name, or none [default: corner]")
         q.add_argument("--size", type=int, default=84, help="frame height and width [default: 84]")
     a = p.parse_args()

@@ -10,9 +10,6 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 
 OUT=${OUT:-runs/metaworld}
-VENV=${VENV:-target/metaworld-venv}
-LEROBOT_VENV=${LEROBOT_VENV:-target/lerobot-venv}
-PYTHON312=${PYTHON312:-python3.12}   # lerobot 0.6 needs Python >= 3.12
 CAMERA=${CAMERA:-corner}       # or none: state only
 TASKS=${TASKS:-drawer-close-v3,button-press-topdown-v3,reach-v3}
 EPISODES=${EPISODES:-12}       # per task and noise level when collecting
@@ -24,15 +21,8 @@ EVAL_EPISODES=${EVAL_EPISODES:-10}
 SEED=${SEED:-0}
 PORT=${PORT:-8765}
 
-if [ ! -x "$VENV/bin/python" ]; then
-  python3 -m venv "$VENV"
-  "$VENV/bin/pip" install --quiet -r clients/metaworld/requirements.txt
-fi
-if [ ! -x "$LEROBOT_VENV/bin/python" ]; then
-  "$PYTHON312" -m venv "$LEROBOT_VENV"
-  "$LEROBOT_VENV/bin/pip" install --quiet "lerobot[dataset]==0.6.1"
-fi
-PY="$VENV/bin/python"
+# shellcheck source=clients/metaworld/venvs.sh
+source clients/metaworld/venvs.sh   # VENV, LEROBOT_VENV, PY
 cargo build --release -q -p reinbot --features reinbot/rerun
 R=target/release/reinbot
 

@@ -323,6 +323,23 @@ pub fn reward_dataset(
 /// atomically), with the whole dataset's state normalisation, so that merging the parts in
 /// order (`reinbot dataset merge`) gives what [`reward_dataset`] writes. An existing `out` is
 /// replaced only with `overwrite`.
+/// The first step of `ep` whose recorded `next.reward` reaches `threshold` (`None`: it never
+/// does); an error naming `file` where episode `index` has no reward column.
+fn first_success(
+    ep: &Episode,
+    threshold: f32,
+    file: &str,
+    index: usize,
+) -> Result<Option<usize>, RewardError> {
+    let Some((_, rewards)) = ep.f32(reinbot_core::columns::REWARD) else {
+        return Err(RewardError::Missing {
+            file: file.into(),
+            what: format!("`{}` in episode {index}", reinbot_core::columns::REWARD),
+        });
+    };
+    Ok(rewards.iter().position(|&v| v >= threshold))
+}
+
 #[allow(clippy::too_many_arguments)]
 pub fn reward_shard(
     root: &Path,
@@ -416,9 +433,7 @@ impl SuccessFrom {
                 .map(|e| {
                     let ep =
                         ds.read_episode_features(e, &|k| k == reinbot_core::columns::REWARD)?;
-                    Ok(ep
-                        .f32(reinbot_core::columns::REWARD)
-                        .is_some_and(|(_, r)| r.iter().any(|&v| v >= x)))
+                    Ok(first_success(&ep, x, file, e)?.is_some())
                 })
                 .collect(),
         }
@@ -431,14 +446,8 @@ impl SuccessFrom {
             Self::Recorded => return Ok(()),
             Self::Assumed(success) => (0..n).map(|t| success && t + 1 == n).collect(),
             Self::Reward(x) => {
-                let Some(r) = ep.f32(reinbot_core::columns::REWARD).map(|(_, r)| r) else {
-                    return Err(RewardError::Missing {
-                        file: root.display().to_string(),
-                        what: format!("`{}` in episode {episode}", reinbot_core::columns::REWARD),
-                    });
-                };
-                let first = r.iter().position(|&v| v >= x).unwrap_or(n);
-                (0..n).map(|t| t >= first).collect()
+                let first = first_success(ep, x, &root.display().to_string(), episode)?;
+                (0..n).map(|t| first.is_some_and(|f| t >= f)).collect()
             }
         };
         ep.meta.success = flags.iter().any(|&f| f);

@@ -2,7 +2,8 @@
 //! (clean and sloppy) in Meta-World's own conventions, through lerobot 0.6.1's writer, with the
 //! `corner` camera as AV1 video; reinbot rewards it and trains a tiny ReinboT on state, camera
 //! and language; `reinbot serve` serves it and the bridge drives Meta-World on held-out object
-//! placements with native observations and actions, nothing converted. The real `metaworld`,
+//! placements with native observations and actions, nothing converted; the served policy's own
+//! rollouts then join biased expert demos as mixed-quality data. The real `metaworld`,
 //! `lerobot` and `openpi-client` come from PyPI (venvs under target/ on first use).
 
 mod common;
@@ -114,9 +115,62 @@ fn native_metaworld_with_a_camera_learns_on_held_out_placements() {
         .arg(&report)
         .output()
         .unwrap();
+    // Mixed-quality data from the same bridge: a clean and a biased expert demo, and the served
+    // policy's own rollouts (the paper's failure data), each labelled with where it came from.
+    let mixed = tmp.path().join("mixed");
+    let mixed_collect = Command::new(&python)
+        .arg(&bridge)
+        .args([
+            "collect",
+            "--out",
+            mixed.to_str().unwrap(),
+            "--writer-python",
+        ])
+        .arg(&lerobot)
+        .args(["--tasks", "reach-v3", "--episodes", "1", "--noise", "0"])
+        .args([
+            "--bias",
+            "0.6",
+            "--policy-port",
+            &port,
+            "--policy-episodes",
+            "2",
+        ])
+        .args(["--seed", "1"])
+        .output()
+        .unwrap();
     server.kill().unwrap();
     let _ = server.wait();
     ok(eval, "bridge evaluate");
+    ok(mixed_collect, "bridge collect --bias --policy-port");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(mixed.join("meta/reinbot.json")).unwrap())
+            .unwrap();
+    let sources: Vec<&str> = meta["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["source"].as_str().unwrap())
+        .collect();
+    assert_eq!(sources[0], "expert", "{meta}");
+    assert!(["noisy", "failed"].contains(&sources[1]), "{meta}");
+    assert_eq!(sources[2..], ["rollout", "rollout"], "{meta}");
+    let summary = text(&ok(
+        reinbot(&[
+            "reward",
+            mixed.to_str().unwrap(),
+            "--config",
+            reward_toml.to_str().unwrap(),
+            "--summary",
+        ]),
+        "reward the mixed data",
+    ));
+    assert!(
+        summary
+            .lines()
+            .any(|l| l.starts_with("dense") && l.contains("rollout")),
+        "no rollout returns in\n{summary}"
+    );
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let tasks = r["tasks"].as_object().unwrap();

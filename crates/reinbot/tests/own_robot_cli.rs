@@ -24,8 +24,18 @@ fn ok(out: std::process::Output, what: &str) -> String {
 /// Episodes of a Meta-World-like robot: the grip command moves the gripper opening the
 /// other way (+1 closes), the camera shows a square where the hand is.
 fn write_dataset(dir: &Path, state_names: serde_json::Value, action_names: serde_json::Value) {
+    write_dataset_at(dir, state_names, action_names, 20);
+}
+
+/// [`write_dataset`] recorded at `fps` frames per second.
+fn write_dataset_at(
+    dir: &Path,
+    state_names: serde_json::Value,
+    action_names: serde_json::Value,
+    fps: u32,
+) {
     let opts = WriterOptions {
-        fps: 20,
+        fps,
         robot_type: "metaworld_like".into(),
         feature_names: [
             (STATE.to_string(), state_names),
@@ -227,6 +237,22 @@ fn reference_subgoals_come_from_the_successful_episodes_where_none_is_labelled_e
     assert_eq!(
         v["config"]["weights"][3], 1.0,
         "not the `ranked` weights: {v}"
+    );
+}
+
+#[test]
+fn a_discount_chosen_at_another_rate_names_the_one_that_keeps_its_horizon() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    write_dataset_at(&data, state_names(), action_names(), 80);
+    let said = ok(
+        reinbot(&["reward", data.to_str().unwrap(), "--rewards", "discounted"]),
+        "reward --rewards discounted",
+    );
+    // γ = 0.97 per step is 1.67 s at 20 Hz; at 80 Hz 0.97^(1/4) keeps it.
+    assert!(
+        said.contains("a horizon of 1.67 s at the 20 Hz it was chosen at and of 0.42 s at this data's 80 Hz; `discount = 0.9924`"),
+        "{said}"
     );
 }
 
