@@ -318,8 +318,8 @@ def write(args) -> int:
 class Policy:
     """A policy served by `reinbot serve`, over the openpi protocol."""
 
-    def __init__(self, client, meta: dict, camera: str):
-        self.client, self.camera = client, camera
+    def __init__(self, client, meta: dict):
+        self.client = client
         self.image_keys = meta.get("image_keys") or []
         self.state_key, self.prompt_key = meta["state_key"], meta["prompt_key"]
 
@@ -351,7 +351,7 @@ def connect(host: str, port: int, api_key, camera: str) -> Policy:
         sys.exit(f"the served policy wants cameras {image_keys}; this bridge sends one (--camera)")
     if not image_keys and camera != "none":
         sys.exit(f"the served policy takes no camera: pass --camera none (not {camera})")
-    return Policy(client, meta, camera)
+    return Policy(client, meta)
 
 
 def evaluate(args) -> int:

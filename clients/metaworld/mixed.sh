@@ -9,6 +9,9 @@
 #   bash clients/metaworld/mixed.sh                  # seeds 0-4, the defaults below
 #   SEEDS=0 ROWS=gr1,advantage bash clients/metaworld/mixed.sh
 #
+# Rows: gr1, top50 (filtered BC: GR-1 on each task's top half by return), reinbot (dense, full),
+# advantage, value-advantage; and sparse-value, outcome-advantage, top50-advantage, top50-reinbot.
+#
 # Finished pieces (a seed's data, a row's evaluation) are kept in OUT and not run again.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -44,11 +47,12 @@ row_flags() {
     advantage) echo "--variant reinbot --reward-mode dense_full --advantage-beta 1 --advantage-warmup 1000" ;;
     value-advantage) echo "--variant reinbot --reward-mode dense_full --rtg-conditioning value --advantage-beta 1 --advantage-warmup 1000" ;;
     # Rows for whole failed episodes: the two-mode study's best, the advantage of the outcome,
-    # and the advantage inside filtered data.
+    # and the advantage inside filtered data (with its control, ReinboT on that data unweighted).
     sparse-value) echo "--variant reinbot --reward-mode sparse --rtg-conditioning value" ;;
     outcome-advantage) echo "--variant reinbot --reward-mode dense_full --advantage-signal outcome --advantage-beta 1 --advantage-warmup 1000" ;;
     top50-advantage) echo "--variant reinbot --reward-mode dense_full --top-fraction 0.5 --advantage-beta 1 --advantage-warmup 1000" ;;
-    *) echo "unknown row '$1' (gr1, top50, reinbot, advantage, value-advantage, sparse-value, outcome-advantage, top50-advantage)" >&2; exit 2 ;;
+    top50-reinbot) echo "--variant reinbot --reward-mode dense_full --top-fraction 0.5" ;;
+    *) echo "unknown row '$1' (gr1, top50, reinbot, advantage, value-advantage, sparse-value, outcome-advantage, top50-advantage, top50-reinbot)" >&2; exit 2 ;;
   esac
 }
 

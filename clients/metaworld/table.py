@@ -22,6 +22,7 @@ NAMES = {
     "sparse-value": "ReinboT (sparse, value)",
     "outcome-advantage": "ReinboT + outcome advantage",
     "top50-advantage": "ReinboT + advantage on the top 50%",
+    "top50-reinbot": "ReinboT (dense, full) on the top 50%",
 }
 # Two-sided 95% quantiles of Student's t by degrees of freedom.
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,

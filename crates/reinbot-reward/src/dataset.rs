@@ -323,23 +323,6 @@ pub fn reward_dataset(
 /// atomically), with the whole dataset's state normalisation, so that merging the parts in
 /// order (`reinbot dataset merge`) gives what [`reward_dataset`] writes. An existing `out` is
 /// replaced only with `overwrite`.
-/// The first step of `ep` whose recorded `next.reward` reaches `threshold` (`None`: it never
-/// does); an error naming `file` where episode `index` has no reward column.
-fn first_success(
-    ep: &Episode,
-    threshold: f32,
-    file: &str,
-    index: usize,
-) -> Result<Option<usize>, RewardError> {
-    let Some((_, rewards)) = ep.f32(reinbot_core::columns::REWARD) else {
-        return Err(RewardError::Missing {
-            file: file.into(),
-            what: format!("`{}` in episode {index}", reinbot_core::columns::REWARD),
-        });
-    };
-    Ok(rewards.iter().position(|&v| v >= threshold))
-}
-
 #[allow(clippy::too_many_arguments)]
 pub fn reward_shard(
     root: &Path,
@@ -457,6 +440,23 @@ impl SuccessFrom {
         );
         Ok(())
     }
+}
+
+/// The first step of `ep` whose recorded `next.reward` reaches `threshold` (`None`: it never
+/// does); an error naming `file` where episode `index` has no reward column.
+fn first_success(
+    ep: &Episode,
+    threshold: f32,
+    file: &str,
+    index: usize,
+) -> Result<Option<usize>, RewardError> {
+    let Some((_, rewards)) = ep.f32(reinbot_core::columns::REWARD) else {
+        return Err(RewardError::Missing {
+            file: file.into(),
+            what: format!("`{}` in episode {index}", reinbot_core::columns::REWARD),
+        });
+    };
+    Ok(rewards.iter().position(|&v| v >= threshold))
 }
 
 #[allow(clippy::too_many_arguments)]

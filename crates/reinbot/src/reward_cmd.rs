@@ -96,8 +96,6 @@ fn unset_subgoal_fields(path: &Path) -> Result<(bool, bool)> {
     Ok((unset("joints"), unset("gripper")))
 }
 
-/// Sets the sub-goal joints (`joints`) and the gripper signal and its threshold (`gripper`)
-/// from the dataset's embodiment (stored beside it, or inferred and printed).
 /// The control rate the presets' per-step discount was chosen at (the built-in simulator's).
 const PRESET_HZ: f32 = 20.0;
 
@@ -123,6 +121,8 @@ fn warn_of_the_discount_rate(dir: &Path, preset: RewardPreset, cfg: &RewardConfi
     Ok(())
 }
 
+/// Sets the sub-goal joints (`joints`) and the gripper signal and its threshold (`gripper`)
+/// from the dataset's embodiment (stored beside it, or inferred and printed).
 fn fill_from_embodiment(
     dir: &Path,
     cfg: &mut RewardConfig,
