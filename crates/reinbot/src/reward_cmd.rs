@@ -96,27 +96,26 @@ fn unset_subgoal_fields(path: &Path) -> Result<(bool, bool)> {
     Ok((unset("joints"), unset("gripper")))
 }
 
-/// The control rate the presets' per-step discount was chosen at (the built-in simulator's).
-const PRESET_HZ: f32 = 20.0;
-
-/// A preset's discount is per step: at another control rate it spans another time. Says so,
-/// with the discount that keeps the preset's horizon in seconds, rather than assume either.
+/// A preset's discount is per step, chosen at the built-in simulator's control rate: at another
+/// rate it spans another time. Says so, with the discount that keeps the preset's horizon in
+/// seconds, rather than assume either.
 fn warn_of_the_discount_rate(dir: &Path, preset: RewardPreset, cfg: &RewardConfig) -> Result<()> {
     let fps = reinbot_data::lerobot::LeRobotDataset::open(dir)?.fps() as f32;
-    if cfg.discount >= 1.0 || (fps - PRESET_HZ).abs() < 0.5 {
+    let preset_hz = reinbot_sim::SimConfig::default().control_hz;
+    if cfg.discount >= 1.0 || (fps - preset_hz).abs() < 0.5 {
         return Ok(());
     }
     let seconds = |hz: f32| 1.0 / ((1.0 - cfg.discount) * hz);
     eprintln!(
         "{}: the `{preset}` preset discounts by γ = {} per step, a horizon of {:.2} s at the \
-         {PRESET_HZ} Hz it was chosen at and of {:.2} s at this data's {fps} Hz; `discount = {:.4}` \
+         {preset_hz} Hz it was chosen at and of {:.2} s at this data's {fps} Hz; `discount = {:.4}` \
          in a --config file keeps {:.2} s",
         dir.display(),
         cfg.discount,
-        seconds(PRESET_HZ),
+        seconds(preset_hz),
         seconds(fps),
-        cfg.discount.powf(PRESET_HZ / fps),
-        seconds(PRESET_HZ),
+        cfg.discount.powf(preset_hz / fps),
+        seconds(preset_hz),
     );
     Ok(())
 }
